@@ -1,0 +1,112 @@
+"""The `padai` command line: list scenarios, render a scene, simulate, run the demo table."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from padai.config import ConfigError
+
+
+def _scenario_and_mode(name: str, mode: str | None):
+    from padai.scenario import load_scenario
+
+    scenario = load_scenario(name)
+    if mode is not None and mode not in scenario.modes:
+        raise ConfigError(f'{name}: unknown mode {mode!r} (modes: '
+                          f'{", ".join(scenario.mode_names)})')
+    return scenario
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from padai.scenario import list_scenarios, load_scenario
+
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        print(f'{name}: {sc.description}')
+        for mode in sc.modes.values():
+            print(f'  {mode.name:<10} {mode.description}')
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from padai.planners import make_planner
+    from padai.render import draw_step
+    from padai.rollout import run_episode
+    from padai.sim import Simulator
+
+    scenario = _scenario_and_mode(args.scenario, args.mode)
+    sim = Simulator(scenario)
+    record = run_episode(sim, make_planner(args.planner), args.mode, args.seed,
+                         until_s=args.time)
+    step = record.steps[-1]
+    out = draw_step(sim, step, args.output, title=(
+        f'{scenario.name} / {record.mode} / seed {args.seed} / t = {step.t_s:.1f} s'))
+    print(f'wrote {out} (t = {step.t_s:.1f} s, {record.outcome.name.lower()})')
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from padai.planners import make_planner
+    from padai.rollout import mean_speed, run_episode
+    from padai.sim import Simulator
+
+    scenario = _scenario_and_mode(args.scenario, args.mode)
+    sim = Simulator(scenario)
+    record = run_episode(sim, make_planner(args.planner), args.mode, args.seed)
+    print(f'{scenario.name} mode={record.mode} seed={args.seed}: {record.outcome.name.lower()} '
+          f'({record.reason}) after {record.steps[-1].t_s:.1f} s, mean speed '
+          f'{mean_speed(record):.1f} m/s')
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from padai.demo import run_demo
+
+    run_demo(episodes_per_mode=args.episodes, out_dir=args.out, planner_name=args.planner)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='padai', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    sub.add_parser('scenarios', help='list the shipped scenarios and their modes').set_defaults(
+        fn=cmd_scenarios)
+
+    def episode_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
+        p.add_argument('--mode', default=None, help='mode (default: drawn from the seed)')
+        p.add_argument('--seed', type=int, default=0)
+        p.add_argument('--planner', default='constant_speed')
+
+    p = sub.add_parser('render', help='draw a top-down picture of a scene')
+    episode_args(p)
+    p.add_argument('--time', type=float, default=0.0, help='simulation time to draw [s]')
+    p.add_argument('-o', '--output', type=Path, default=Path('scene.png'))
+    p.set_defaults(fn=cmd_render)
+
+    p = sub.add_parser('simulate', help='run one episode and print its outcome')
+    episode_args(p)
+    p.set_defaults(fn=cmd_simulate)
+
+    p = sub.add_parser('demo', help='every scenario and mode: outcome table and pictures')
+    p.add_argument('--episodes', type=int, default=25, help='episodes per mode')
+    p.add_argument('--out', type=Path, default=Path('out/demo'))
+    p.add_argument('--planner', default='constant_speed')
+    p.set_defaults(fn=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.fn(args)
+    except (ConfigError, ValueError) as err:
+        print(f'padai {args.command}: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

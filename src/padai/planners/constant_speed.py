@@ -1,0 +1,85 @@
+"""The simplest honest ego: constant speed along the route, blind to occlusion.
+
+It keeps the speed it entered with and stays in lane; when a slower vehicle it can see blocks
+its lane within `overtake_gap_m`, it swings out to the far end of the scenario's lateral offset
+range (the opposing lane on a two-lane road) and returns once it has passed. It never slows
+down, never reasons about what it cannot see: the reference for how dangerous each mode is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from padai.polynomial import evaluate, quintic
+from padai.scenario import Scenario
+from padai.sim import Observation
+from padai.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class ConstantSpeedParams:
+    horizon_s: float = 3.0  # length of each plan [s]
+    dt_s: float = 0.1  # plan sampling [s]
+    overtake_gap_m: float = 30.0  # start passing a slower leader this close ahead (centres) [m]
+    return_gap_m: float = 10.0  # move back once the gap behind us to the leader is this [m]
+    lane_change_s: float = 3.0  # duration of the lateral move [s]
+    slower_by_mps: float = 0.5  # a leader counts as slower below our speed minus this
+
+
+class ConstantSpeedPlanner:
+    name = 'constant_speed'
+
+    def __init__(self, params: ConstantSpeedParams = ConstantSpeedParams()):
+        self.p = params
+        self.speed: float | None = None
+        self.offsets = (0.0, 0.0)
+        self._target = 0.0
+        self._move: tuple[float, np.ndarray] | None = None  # (start time, quintic coefficients)
+
+    def reset(self, scenario: Scenario) -> None:
+        self.speed = None
+        self.offsets = scenario.ego.lateral_offset_range_m
+        self._target, self._move = 0.0, None
+
+    def _target_offset(self, obs: Observation) -> float:
+        ego, path = obs.ego, obs.road.route_path
+        if not obs.agents:
+            return 0.0
+        xy = np.array([[a.x_m, a.y_m] for a in obs.agents])
+        s, d = path.project(xy)
+        for agent, sa, da in zip(obs.agents, s, d):
+            in_lane = abs(da) < 1.5
+            rel = sa - ego.s_m
+            # Until the ego's rear has cleared the leader's front by return_gap_m.
+            behind_limit = -(0.5 * agent.length_m + 0.5 * obs.scenario.ego.length_m
+                             + self.p.return_gap_m)
+            slower = agent.v_mps < self.speed - self.p.slower_by_mps
+            if in_lane and slower and behind_limit < rel < self.p.overtake_gap_m:
+                return self.offsets[1]
+        return 0.0
+
+    def plan(self, obs: Observation) -> Trajectory:
+        if self.speed is None:
+            self.speed = obs.ego.v_mps
+        ego, path, p = obs.ego, obs.road.route_path, self.p
+        heading = float(path.heading(ego.s_m))
+        d_dot = ego.v_mps * np.sin(ego.yaw_rad - heading)
+        target = self._target_offset(obs)
+        if target != self._target or self._move is None:
+            # A lateral move is planned once and then followed to its end (open loop), so that
+            # replanning every step does not keep postponing it.
+            self._target = target
+            self._move = (obs.t_s, quintic(ego.d_m, d_dot, 0.0, target, 0.0, 0.0,
+                                           p.lane_change_s))
+        t0, coeffs = self._move
+        tau = np.arange(0.0, p.horizon_s + 0.5 * p.dt_s, p.dt_s)
+        tm = np.minimum(obs.t_s - t0 + tau, p.lane_change_s)  # time into the move
+        d = evaluate(coeffs, tm)
+        d_rate = np.where(tm < p.lane_change_s, evaluate(coeffs, tm, 1), 0.0)
+        s = ego.s_m + self.speed * tau
+        xy = path.position(s, d)
+        yaw = path.heading(s) + np.arctan2(d_rate, max(self.speed, 0.1))
+        v = np.full_like(tau, self.speed)
+        return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, np.zeros_like(tau))

@@ -1,0 +1,275 @@
+"""The closed-loop simulator: ego, traffic, visibility, outcomes, per-step records.
+
+    sim = Simulator(load_scenario('crossroad'))
+    obs = sim.reset(mode='both', seed=1)
+    while True:
+        res = sim.step(planner.plan(obs))
+        obs = res.observation
+        if res.outcome is not Outcome.RUNNING:
+            break
+
+All randomness comes from the generator seeded in `reset`; the same (scenario file, mode, seed)
+and the same trajectories give a bit-identical run.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from padai.geometry import box_corners, ccw, convex_overlap
+from padai.road import Lane, Polyline, RoadMap, fillet
+from padai.scenario import Scenario, sample
+from padai.traffic import Traffic, spawn_agent
+from padai.trajectory import Trajectory, check_trajectory
+from padai.visibility import observed_mask, occluder_edges, visible_region
+
+
+class Outcome(enum.IntEnum):
+    """Episode outcome; values match padai_msgs/EpisodeStatus."""
+
+    RUNNING = 0
+    SUCCESS = 1
+    COLLISION = 2
+    TIMEOUT = 3
+    OFFROAD = 4
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings that are not part of a scenario."""
+
+    history_steps: int = 30  # observed history kept per agent (at dt) [steps]
+    memory_s: float = 1.0  # an agent stays in the observation this long after it was last seen
+    arc_tolerance_m: float = 0.05  # visible-region approximation of the range arc [m]
+
+
+@dataclass(frozen=True)
+class EgoState:
+    t_s: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    v_mps: float
+    a_mps2: float
+    s_m: float  # arc length along the ego route [m]
+    d_m: float  # lateral offset from the route, left positive [m]
+
+
+@dataclass(frozen=True)
+class ObservedAgent:
+    """An agent as the ego perceives it: last observed state and observed history."""
+
+    agent_id: int
+    agent_class: str
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    v_mps: float
+    a_mps2: float
+    length_m: float
+    width_m: float
+    history: np.ndarray  # [H, 5]: t_s, x_m, y_m, v_mps, yaw_rad at 0.1 s, oldest first
+    time_since_seen_s: float
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything a planner may use: the ego's own state, the map and what it sees."""
+
+    t_s: float
+    ego: EgoState
+    sensor_xy: np.ndarray  # [2]
+    visible_region: np.ndarray  # [K, 2] counter-clockwise polygon
+    agents: tuple[ObservedAgent, ...]
+    road: RoadMap
+    scenario: Scenario
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Ground truth of one step, for plots, scoring and replay."""
+
+    t_s: float
+    ego: EgoState
+    agent_ids: np.ndarray  # [N] active agents
+    agent_states: np.ndarray  # [N, 6]: x, y, yaw, v, length, width
+    observed: np.ndarray  # [N] bool
+    visible_region: np.ndarray  # [K, 2]
+    refused: str | None  # why the trajectory given for this step was not followed
+
+
+@dataclass
+class EpisodeRecord:
+    scenario: str
+    mode: str
+    seed: int
+    steps: list[StepRecord] = field(default_factory=list)
+    outcome: Outcome = Outcome.RUNNING
+    reason: str = ''
+
+
+@dataclass(frozen=True)
+class StepResult:
+    observation: Observation
+    outcome: Outcome
+    reason: str  # what ended the episode, or '' while running
+    refused: str | None  # why the given trajectory was not followed, or None
+
+
+def build_road(scenario: Scenario) -> RoadMap:
+    """The scenario's lanes (corners filleted), ego route and drivable area."""
+    lanes = [Lane(spec.lane_id, Polyline(fillet(np.array(spec.centerline), spec.fillet_m)),
+                  spec.width_m, spec.speed_limit_mps, spec.successors)
+             for spec in scenario.lanes]
+    return RoadMap(lanes, scenario.ego.route,
+                   extra_drivable=[np.array(j) for j in scenario.junctions])
+
+
+class Simulator:
+    """One scenario; `reset` starts an episode, `step` advances it by dt."""
+
+    def __init__(self, scenario: Scenario, config: SimConfig = SimConfig()):
+        self.scenario = scenario
+        self.config = config
+        self.road = build_road(scenario)
+        self.buildings = [ccw(np.array(b.polygon)) for b in scenario.buildings]
+        # Buildings with the same vertex count are tested against the ego in one batch.
+        self._building_groups = {}
+        for i, b in enumerate(self.buildings):
+            self._building_groups.setdefault(len(b), []).append(i)
+        self._building_edges = occluder_edges(self.buildings)
+        self.record: EpisodeRecord | None = None
+
+    # -- episode -------------------------------------------------------------------------------
+    def reset(self, mode: str | None = None, seed: int = 0) -> Observation:
+        sc = self.scenario
+        rng = np.random.default_rng(seed)
+        if mode is None:
+            mode = sc.mode_names[int(rng.integers(len(sc.modes)))]
+        if mode not in sc.modes:
+            raise ValueError(f'{sc.file}: unknown mode {mode!r} (modes: '
+                             f'{", ".join(sc.mode_names)})')
+        self.mode, self.seed = mode, seed
+        s0 = sample(rng, sc.ego.start_s_m)
+        v0 = sample(rng, sc.ego.start_speed_mps)
+        specs = list(sc.agents) + list(sc.modes[mode].agents)
+        self.traffic = Traffic([spawn_agent(i + 1, spec, self.road, s0, v0, sc.dt_s, rng)
+                                for i, spec in enumerate(specs)])
+        self.t = 0.0
+        self.step_index = 0
+        xy = self.road.route_path.position(s0)
+        yaw = float(self.road.route_path.heading(s0))
+        self.ego = EgoState(0.0, float(xy[0]), float(xy[1]), yaw, v0, 0.0, s0, 0.0)
+        self._histories: dict[int, deque] = {}
+        self._last_seen: dict[int, tuple[float, tuple]] = {}
+        self.outcome, self.reason = Outcome.RUNNING, ''
+        self.record = EpisodeRecord(sc.name, mode, seed)
+        self.traffic.activate(self.t)
+        return self._observe(refused=None)
+
+    def step(self, trajectory: Trajectory | None) -> StepResult:
+        """Follow `trajectory` for one step (or brake in lane if it is refused)."""
+        if self.outcome is not Outcome.RUNNING:
+            raise RuntimeError('episode is over; call reset()')
+        sc, dt = self.scenario, self.scenario.dt_s
+        ego = self.ego
+        refused = ('no trajectory' if trajectory is None else check_trajectory(
+            trajectory, self.t, dt, np.array([ego.x_m, ego.y_m]), sc.ego.limits))
+        self.traffic.step(dt, np.array([ego.x_m, ego.y_m, ego.yaw_rad]),
+                          (sc.ego.length_m, sc.ego.width_m), ego.v_mps, ego.s_m)
+        self.ego = self._move_ego(trajectory if refused is None else None)
+        self.t = round(self.t + dt, 9)
+        self.step_index += 1
+        self.traffic.activate(self.t)
+        self._judge()
+        obs = self._observe(refused)
+        return StepResult(obs, self.outcome, self.reason, refused)
+
+    # -- internals -----------------------------------------------------------------------------
+    def _move_ego(self, traj: Trajectory | None) -> EgoState:
+        ego, lim, dt = self.ego, self.scenario.ego.limits, self.scenario.dt_s
+        path = self.road.route_path
+        t1 = self.t + dt
+        if traj is not None:
+            x, y, yaw, v = traj.sample(t1)
+            v = float(np.clip(v, ego.v_mps - lim.brake_max_mps2 * dt,
+                              ego.v_mps + lim.accel_max_mps2 * dt))
+            s, d = path.project(np.array([[x, y]]), (ego.s_m - 20.0, ego.s_m + 20.0))
+            s, d = float(s[0]), float(d[0])
+        else:  # brake in lane, keeping the lateral offset
+            v = max(0.0, ego.v_mps - lim.fallback_decel_mps2 * dt)
+            s = ego.s_m + 0.5 * (ego.v_mps + v) * dt
+            d = ego.d_m
+            x, y = (float(c) for c in path.position(s, d))
+            yaw = float(path.heading(s))
+        return EgoState(round(t1, 9), x, y, yaw, v, (v - ego.v_mps) / dt, s, d)
+
+    def ego_corners(self) -> np.ndarray:
+        e, sp = self.ego, self.scenario.ego
+        return box_corners(e.x_m, e.y_m, e.yaw_rad, sp.length_m, sp.width_m)[0]
+
+    def sensor_xy(self) -> np.ndarray:
+        e = self.ego
+        m = self.scenario.sensor.mount_x_m
+        return np.array([e.x_m + m * np.cos(e.yaw_rad), e.y_m + m * np.sin(e.yaw_rad)])
+
+    def _judge(self) -> None:
+        ego_box = self.ego_corners()
+        foot = self.traffic.footprints()
+        act = self.traffic.active()
+        hit = convex_overlap(ego_box, foot) if len(foot) else np.zeros(0, bool)
+        if hit.any():
+            self.outcome = Outcome.COLLISION
+            self.reason = f'collision with agent {act[int(np.argmax(hit))].agent_id}'
+            return
+        for idx in self._building_groups.values():
+            hit = convex_overlap(ego_box, np.stack([self.buildings[i] for i in idx]))
+            if hit.any():
+                b = self.scenario.buildings[idx[int(np.argmax(hit))]]
+                self.outcome, self.reason = Outcome.COLLISION, f'collision with building {b.building_id}'
+                return
+        if not self.road.on_road(ego_box).all():
+            self.outcome, self.reason = Outcome.OFFROAD, 'ego left the drivable area'
+        elif self.ego.s_m >= self.scenario.ego.goal_s_m:
+            self.outcome, self.reason = Outcome.SUCCESS, 'goal reached'
+        elif self.t >= self.scenario.timeout_s - 1e-9:
+            self.outcome, self.reason = Outcome.TIMEOUT, f'timeout after {self.t:.1f} s'
+
+    def _observe(self, refused: str | None) -> Observation:
+        act = self.traffic.active()
+        foot = self.traffic.footprints()
+        edges = self._building_edges
+        if len(foot):
+            edges = np.concatenate([edges, occluder_edges(list(foot))])
+        origin = self.sensor_xy()
+        region = visible_region(origin, self.scenario.sensor.range_m, edges,
+                                self.config.arc_tolerance_m)
+        seen = observed_mask(region, foot)
+        states = np.array([[*pose, ag.v_mps, ag.spec.length_m, ag.spec.width_m]
+                           for ag, pose in zip(act, self.traffic.poses)]).reshape(-1, 6)
+        for ag, st, s in zip(act, states, seen):
+            if s:
+                hist = self._histories.setdefault(
+                    ag.agent_id, deque(maxlen=self.config.history_steps))
+                hist.append((self.t, st[0], st[1], ag.v_mps, st[2]))
+                self._last_seen[ag.agent_id] = (self.t, (ag, st, ag.a_mps2))
+        observed = []
+        for agent_id, (t_seen, (ag, st, acc)) in sorted(self._last_seen.items()):
+            age = round(self.t - t_seen, 9)
+            if age > self.config.memory_s + 1e-9:
+                continue
+            observed.append(ObservedAgent(
+                agent_id, ag.spec.agent_class, float(st[0]), float(st[1]), float(st[2]),
+                float(self._histories[agent_id][-1][3]), float(acc), ag.spec.length_m,
+                ag.spec.width_m, np.array(self._histories[agent_id]), age))
+        self.record.steps.append(StepRecord(
+            self.t, self.ego, np.array([ag.agent_id for ag in act], dtype=np.int64), states,
+            seen, region, refused))
+        if self.outcome is not Outcome.RUNNING:
+            self.record.outcome, self.record.reason = self.outcome, self.reason
+        return Observation(self.t, self.ego, origin, region, tuple(observed), self.road,
+                           self.scenario)

@@ -1,0 +1,94 @@
+"""Time-stamped ego trajectories: the plan any planner (or any other stack) hands the ego."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from padai.geometry import wrap_angle
+from padai.scenario import VehicleLimits
+
+# Trajectories may exceed the ego's limits by this factor before they are refused (numerical
+# differentiation of sampled plans is not exact).
+_LIMIT_SLACK = 1.05
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Arrays of equal length N; t_s is absolute simulation time [s], strictly increasing."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+    v_mps: np.ndarray
+    a_mps2: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @staticmethod
+    def from_poses(t_s, x_m, y_m) -> 'Trajectory':
+        """Build from stamped positions only (e.g. nav_msgs/Path), deriving yaw, v and a."""
+        t, x, y = (np.asarray(v, dtype=np.float64) for v in (t_s, x_m, y_m))
+        if len(t) < 2:
+            return Trajectory(t, x, y, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))
+        dx, dy, dt = np.diff(x), np.diff(y), np.diff(t)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            v_seg = np.hypot(dx, dy) / dt
+        yaw_seg = np.arctan2(dy, dx)
+        yaw = np.concatenate([yaw_seg, yaw_seg[-1:]])
+        v = np.concatenate([v_seg[:1], 0.5 * (v_seg[1:] + v_seg[:-1]), v_seg[-1:]])
+        a = np.gradient(v, t) if len(t) > 2 else np.zeros_like(t)
+        return Trajectory(t, x, y, yaw, v, a)
+
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """(x, y, yaw, v) at absolute time t, linear in x, y, v and in unwrapped yaw."""
+        yaw = np.unwrap(self.yaw_rad)
+        vals = [float(np.interp(t, self.t_s, arr)) for arr in (self.x_m, self.y_m, yaw, self.v_mps)]
+        vals[2] = float(wrap_angle(vals[2]))
+        return tuple(vals)
+
+
+def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
+                     limits: VehicleLimits, start_tolerance_m: float = 1.0) -> str | None:
+    """Why the ego must not follow `traj` from time `now_s`, or None when it may.
+
+    Refuses: empty or mismatched arrays, non-finite values, non-increasing time, a plan that
+    does not cover [now, now + dt], one that starts more than `start_tolerance_m` from the ego,
+    reversing, and accelerations or curvatures beyond the ego's limits.
+    """
+    n = len(traj.t_s)
+    arrays = (traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2)
+    if n < 2:
+        return f'trajectory has {n} points (need at least 2)'
+    if any(len(a) != n for a in arrays):
+        return 'trajectory arrays differ in length'
+    if not all(np.isfinite(a).all() for a in arrays):
+        return 'trajectory holds NaN or infinite values'
+    dt = np.diff(traj.t_s)
+    if (dt <= 0.0).any():
+        return 'trajectory time is not strictly increasing'
+    if traj.t_s[0] > now_s + 1e-6 or traj.t_s[-1] < now_s + dt_s - 1e-6:
+        return (f'trajectory covers [{traj.t_s[0]:.3f}, {traj.t_s[-1]:.3f}] s, not '
+                f'[{now_s:.3f}, {now_s + dt_s:.3f}] s')
+    x0, y0, _, _ = traj.sample(now_s)
+    gap = float(np.hypot(x0 - ego_xy[0], y0 - ego_xy[1]))
+    if gap > start_tolerance_m:
+        return f'trajectory starts {gap:.2f} m from the ego (tolerance {start_tolerance_m} m)'
+    if (traj.v_mps < -1e-6).any():
+        return 'trajectory reverses (negative speed)'
+    accel = np.diff(traj.v_mps) / dt
+    if accel.max() > limits.accel_max_mps2 * _LIMIT_SLACK:
+        return f'acceleration {accel.max():.2f} m/s^2 exceeds {limits.accel_max_mps2} m/s^2'
+    if -accel.min() > limits.brake_max_mps2 * _LIMIT_SLACK:
+        return f'deceleration {-accel.min():.2f} m/s^2 exceeds {limits.brake_max_mps2} m/s^2'
+    ds = np.hypot(np.diff(traj.x_m), np.diff(traj.y_m))
+    dyaw = np.abs(wrap_angle(np.diff(traj.yaw_rad)))
+    moving = ds > 0.05
+    if moving.any():
+        kappa = (dyaw[moving] / ds[moving]).max()
+        if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
+            return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
+    return None

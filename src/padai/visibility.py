@@ -1,0 +1,91 @@
+"""Visibility: the region a sensor sees past buildings and vehicles, by angular ray casting.
+
+Rays are cast only at the angles where the boundary can change: towards every occluder vertex
+(and just either side of it), where occluder edges cross the range circle, and at a uniform
+spacing fine enough that the range arc is approximated to `arc_tolerance_m`. Between two
+consecutive such angles the nearest obstacle is one edge (or the range circle), so the polygon
+through the hit points is the exact visible region up to that arc tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+_EPS_RAD = 1e-5
+
+
+def _arc_rays(range_m: float, arc_tolerance_m: float) -> int:
+    # Sagitta of a chord spanning dtheta: r (1 - cos(dtheta / 2)) <= tol.
+    dtheta = 2.0 * np.arccos(max(-1.0, 1.0 - arc_tolerance_m / range_m))
+    return max(16, int(np.ceil(2.0 * np.pi / dtheta)))
+
+
+def occluder_edges(polygons: list[np.ndarray]) -> np.ndarray:
+    """Edges [M, 2, 2] of a list of closed polygons [V_i, 2]."""
+    if not polygons:
+        return np.zeros((0, 2, 2))
+    return np.concatenate([np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polygons])
+
+
+def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
+                   arc_tolerance_m: float = 0.05) -> np.ndarray:
+    """Visible region from `origin` [2] as a counter-clockwise star polygon [K, 2].
+
+    edges: [M, 2, 2] occluding segments (see `occluder_edges`). Occluders are opaque; the sensor
+    sees up to `range_m`.
+    """
+    origin = np.asarray(origin, dtype=np.float64)
+    a = edges[:, 0, :] - origin  # [M, 2] edge starts relative to the sensor
+    e = edges[:, 1, :] - edges[:, 0, :]  # [M, 2] edge vectors
+    # Keep edges that come within range (distance from the sensor to the segment).
+    t = np.clip(-np.einsum('mk,mk->m', a, e) / np.maximum(np.einsum('mk,mk->m', e, e), 1e-12),
+                0.0, 1.0)
+    closest = a + t[:, None] * e
+    near = np.einsum('mk,mk->m', closest, closest) < range_m * range_m
+    a, e = a[near], e[near]
+
+    n_arc = _arc_rays(range_m, arc_tolerance_m)
+    angles = [np.linspace(-np.pi, np.pi, n_arc, endpoint=False)]
+    if len(a):
+        vert = np.arctan2(a[:, 1], a[:, 0])
+        angles += [vert - _EPS_RAD, vert, vert + _EPS_RAD]
+        # Where edges cross the range circle: |a + u e| = r, u in [0, 1].
+        qa = np.einsum('mk,mk->m', e, e)
+        qb = 2.0 * np.einsum('mk,mk->m', a, e)
+        qc = np.einsum('mk,mk->m', a, a) - range_m * range_m
+        disc = qb * qb - 4.0 * qa * qc
+        ok = disc >= 0.0
+        root = np.sqrt(np.where(ok, disc, 0.0))
+        for sign in (-1.0, 1.0):
+            u = (-qb + sign * root) / (2.0 * qa)
+            hit = ok & (u >= 0.0) & (u <= 1.0)
+            p = a[hit] + u[hit, None] * e[hit]
+            ang = np.arctan2(p[:, 1], p[:, 0])
+            angles += [ang - _EPS_RAD, ang, ang + _EPS_RAD]
+    theta = np.sort(np.concatenate(angles))
+    d = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # [K, 2] ray directions
+
+    dist = np.full(len(theta), range_m)
+    if len(a):
+        # Ray o + t d meets segment a + u e where t = (a x e) / (d x e), u = (a x d) / (d x e).
+        denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # [K, M]
+        num_t = a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]  # [M]
+        num_u = a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]  # [K, M]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_hit = num_t[None, :] / denom
+            u_hit = num_u / denom
+        valid = (t_hit > 0.0) & (u_hit >= 0.0) & (u_hit <= 1.0)
+        t_hit = np.where(valid, t_hit, np.inf)
+        dist = np.minimum(dist, t_hit.min(axis=1))
+    return origin + d * dist[:, None]
+
+
+def observed_mask(region: np.ndarray, footprints: np.ndarray) -> np.ndarray:
+    """Which footprints [N, 4, 2] intersect the visible region polygon [K, 2]; bool [N]."""
+    if len(footprints) == 0:
+        return np.zeros(0, dtype=bool)
+    poly = shapely.Polygon(region)
+    shapely.prepare(poly)
+    boxes = shapely.polygons(footprints)
+    return shapely.intersects(poly, boxes)
