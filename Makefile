@@ -1,0 +1,36 @@
+# Pad-AI: set up, test and run. Every target first brings the workspace up to date (make setup
+# skips whatever has not changed), then works inside the venv + colcon environment.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+
+# In the environment of scripts/env.sh: venv, ROS wheels, built colcon workspace.
+IN_ENV := source scripts/env.sh &&
+# Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
+PYTEST_ARGS ?=
+
+.PHONY: setup test demo bench clean distclean
+
+setup:
+	scripts/setup.sh
+
+# A private DDS domain per run and discovery on localhost only, so parallel runs (and other ROS
+# users of the network) never see each other's topics.
+test: setup
+	$(IN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+	  scripts/with_ros_domain.sh python -m pytest tests $(PYTEST_ARGS)
+
+demo: setup
+	$(IN_ENV) padai demo
+
+bench: setup
+	$(IN_ENV) python -m padai.bench
+
+# Build outputs and caches; keeps .venv, which takes a minute to make again.
+clean:
+	rm -rf build install log .pytest_cache .hypothesis
+	find tests padai_msgs padai_sim padai_planner padai_bringup -name __pycache__ -type d \
+	  -prune -exec rm -rf {} +
+
+# Everything make setup made, the venv included.
+distclean: clean
+	rm -rf .venv

@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>padai_bringup</name>
+  <version>0.1.0</version>
+  <description>Pad-AI bringup: stack orchestrator, Rerun visualisation, bag record and replay.</description>
+  <maintainer email="maintainers@users.noreply.padai.example">Pad-AI maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>padai_msgs</exec_depend>
+  <exec_depend>padai_sim</exec_depend>
+  <exec_depend>padai_planner</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

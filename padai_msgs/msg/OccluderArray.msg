@@ -1,0 +1,4 @@
+# All occluders at one time (header.stamp), in the frame header.frame_id.
+
+std_msgs/Header header
+Occluder[] occluders
