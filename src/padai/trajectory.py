@@ -84,11 +84,18 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
         return f'acceleration {accel.max():.2f} m/s^2 exceeds {limits.accel_max_mps2} m/s^2'
     if -accel.min() > limits.brake_max_mps2 * _LIMIT_SLACK:
         return f'deceleration {-accel.min():.2f} m/s^2 exceeds {limits.brake_max_mps2} m/s^2'
-    ds = np.hypot(np.diff(traj.x_m), np.diff(traj.y_m))
-    dyaw = np.abs(wrap_angle(np.diff(traj.yaw_rad)))
+    dx, dy = np.diff(traj.x_m), np.diff(traj.y_m)
+    ds = np.hypot(dx, dy)
     moving = ds > 0.05
     if moving.any():
-        kappa = (dyaw[moving] / ds[moving]).max()
-        if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
-            return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
+        # A car moves where it points: yaw must follow the direction of travel...
+        travel = np.arctan2(dy[moving], dx[moving])
+        slip = np.abs(wrap_angle(travel - traj.yaw_rad[:-1][moving])).max()
+        if slip > 0.35:
+            return f'yaw disagrees with the direction of travel by {slip:.2f} rad'
+        # ...and the path it traces must respect the curvature limit.
+        if moving.sum() >= 2:
+            kappa = (np.abs(wrap_angle(np.diff(travel))) / ds[moving][1:]).max()
+            if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
+                return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
     return None

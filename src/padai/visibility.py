@@ -75,7 +75,9 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
         with np.errstate(divide='ignore', invalid='ignore'):
             t_hit = num_t[None, :] / denom
             u_hit = num_u / denom
-        valid = (t_hit > 0.0) & (u_hit >= 0.0) & (u_hit <= 1.0)
+        # A little slack on u so that a ray cast exactly at a vertex cannot slip between the
+        # two edges that meet there through rounding.
+        valid = (t_hit > 0.0) & (u_hit >= -1e-9) & (u_hit <= 1.0 + 1e-9)
         t_hit = np.where(valid, t_hit, np.inf)
         dist = np.minimum(dist, t_hit.min(axis=1))
     return origin + d * dist[:, None]

@@ -1,0 +1,109 @@
+"""The visible region is exact enough, and the occlusion it models is real."""
+
+import numpy as np
+import shapely
+from hypothesis import given, settings, strategies as st
+
+from padai.geometry import box_corners
+from padai.sim import Simulator
+from padai.scenario import load_scenario
+from padai.visibility import observed_mask, occluder_edges, visible_region
+
+
+@st.composite
+def scenes(draw):
+    """A sensor at the origin and up to six boxes around it that do not contain it."""
+    n = draw(st.integers(0, 6))
+    boxes = []
+    for _ in range(n):
+        x = draw(st.floats(-40, 40))
+        y = draw(st.floats(-40, 40))
+        yaw = draw(st.floats(-np.pi, np.pi))
+        length = draw(st.floats(0.5, 20))
+        width = draw(st.floats(0.5, 10))
+        box = box_corners(x, y, yaw, length, width)[0]
+        if shapely.Polygon(box).buffer(0.05).contains(shapely.Point(0, 0)):
+            continue
+        boxes.append(box)
+    return boxes, draw(st.floats(5, 100))
+
+
+@settings(max_examples=150, deadline=None)
+@given(scenes())
+def test_region_contains_sensor_stays_in_range_and_avoids_occluders(scene):
+    boxes, range_m = scene
+    region = visible_region(np.zeros(2), range_m, occluder_edges(boxes))
+    poly = shapely.Polygon(region)
+    assert poly.contains(shapely.Point(0.0, 0.0)) or poly.boundary.distance(
+        shapely.Point(0, 0)) < 1e-9
+    assert np.hypot(*region.T).max() <= range_m + 1e-9
+    for box in boxes:
+        inner = shapely.Polygon(box).buffer(-0.01)
+        assert poly.intersection(inner).area < 1e-6
+
+
+def test_region_without_occluders_is_the_range_disc():
+    region = visible_region(np.array([3.0, -2.0]), 50.0, occluder_edges([]), 0.05)
+    area = shapely.Polygon(region).area
+    # Chords at 0.05 m sagitta lose about 4/3 * 0.05 / 50 of the disc.
+    assert 0.0 < 1.0 - area / (np.pi * 50.0 ** 2) < 2.0 * 0.05 / 50.0
+
+
+def test_region_behind_a_wall_is_the_exact_shadow():
+    # A wall from (10, -5) to (10, 5) seen from the origin casts the shadow of a cone.
+    wall = np.array([[10.0, -5.0], [10.5, -5.0], [10.5, 5.0], [10.0, 5.0]])
+    region = shapely.Polygon(visible_region(np.zeros(2), 40.0, occluder_edges([wall]), 0.01))
+    assert not region.contains(shapely.Point(30.0, 0.0))
+    assert not region.contains(shapely.Point(30.0, 14.0))  # inside the cone (slope 0.5)
+    assert region.contains(shapely.Point(30.0, 16.0))  # just outside it
+    assert region.contains(shapely.Point(9.9, 0.0))
+
+
+def _ego_behind_truck(d_ego: float):
+    """Sensor behind the overtake's truck at lateral offset d_ego; an oncoming car behind it."""
+    truck = box_corners(30.0, 0.0, 0.0, 12.0, 2.5)[0]
+    oncoming = box_corners(90.0, 3.5, np.pi, 4.6, 1.9)
+    region = visible_region(np.array([14.0, d_ego]), 100.0, occluder_edges([truck, oncoming[0]]))
+    return observed_mask(region, oncoming)[0]
+
+
+def test_truck_hides_an_oncoming_car_until_the_ego_moves_out():
+    assert not _ego_behind_truck(0.0)
+    assert not _ego_behind_truck(0.5)
+    assert _ego_behind_truck(1.5)
+
+
+def test_side_road_agent_hidden_until_it_passes_the_corner():
+    sc = load_scenario('t_intersection')
+    sim = Simulator(sc)
+    building_edges = occluder_edges(sim.buildings)
+    sensor = np.array([-29.0, -1.75])  # the ego 30 m before the junction
+    region = visible_region(sensor, sc.sensor.range_m, building_edges)
+    ys = np.arange(-60.0, 0.0, 0.5)
+    cars = box_corners(np.full_like(ys, 1.75), ys, np.pi / 2, 4.6, 1.9)
+    seen = observed_mask(region, cars)
+    first = ys[np.argmax(seen)]
+    assert not seen[ys < -15.0].any()  # deep in the side road: hidden
+    assert seen[ys > first].all()  # once past the corner's sight line it stays visible
+    assert -12.0 < first < -5.0  # emerges only near the corner
+
+
+def test_hidden_agents_never_reach_the_observation():
+    sc = load_scenario('crossroad')
+    sim = Simulator(sc)
+    obs = sim.reset('both', seed=4)
+    assert sim.traffic.active() and not obs.agents  # present but hidden at the start
+    from padai.planners import ConstantSpeedPlanner
+    planner = ConstantSpeedPlanner()
+    planner.reset(sc)
+    ever_seen = set()
+    while True:
+        rec = sim.record.steps[-1]
+        ever_seen |= {int(i) for i, s in zip(rec.agent_ids, rec.observed) if s}
+        assert {a.agent_id for a in obs.agents} <= ever_seen
+        for a in obs.agents:
+            assert a.history[-1, 0] <= obs.t_s and a.time_since_seen_s <= sim.config.memory_s
+        res = sim.step(planner.plan(obs))
+        obs = res.observation
+        if res.outcome.name != 'RUNNING':
+            break
