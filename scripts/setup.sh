@@ -33,6 +33,14 @@ pip_quiet() {
 
 cd "$ROOT"
 
+# Parallel runs (two make test at once) would build into the same folders; take turns, holding
+# a lock on this script's own file so that no lock file is left lying around.
+exec {setup_lock}<"${BASH_SOURCE[0]}"
+if ! flock --nonblock "$setup_lock"; then
+  note 'another setup of this workspace is running; waiting for it'
+  flock "$setup_lock"
+fi
+
 step 'Checking the tools the build needs'
 command -v python3.11 >/dev/null \
   || die 'python3.11 not found on PATH. Pad-AI needs CPython 3.11 (the ROS 2 Jazzy wheels are
