@@ -27,7 +27,8 @@ def load_yaml(path: Path) -> dict:
     except yaml.YAMLError as err:
         raise ConfigError(f'{path}: not valid YAML: {str(err).splitlines()[0]}') from None
     if not isinstance(data, dict):
-        raise ConfigError(f'{path}: expected a mapping at the top level, got {type(data).__name__}')
+        raise ConfigError(f'{path}: expected a mapping at the top level, '
+                          f'got {type(data).__name__}')
     return data
 
 

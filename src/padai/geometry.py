@@ -6,6 +6,8 @@ step for every vehicle.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -32,6 +34,17 @@ def box_corners(x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
     cx = x[:, None] + c[:, None] * lx - s[:, None] * ly
     cy = y[:, None] + s[:, None] * lx + c[:, None] * ly
     return np.stack([cx, cy], axis=-1)  # [N, 4, 2]
+
+
+def box_corners_one(x: float, y: float, yaw: float, length: float, width: float) -> np.ndarray:
+    """Corners [4, 2] of one oriented box; same order as `box_corners`, without broadcasting
+    overhead (the simulator calls it every step)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    hl, hw = 0.5 * length, 0.5 * width
+    return np.array([[x + c * hl + s * hw, y + s * hl - c * hw],
+                     [x + c * hl - s * hw, y + s * hl + c * hw],
+                     [x - c * hl - s * hw, y - s * hl + c * hw],
+                     [x - c * hl + s * hw, y - s * hl - c * hw]])
 
 
 def polygon_axes(poly: np.ndarray) -> np.ndarray:

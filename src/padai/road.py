@@ -65,6 +65,7 @@ class Polyline:
                             np.interp(self.s, s_raw, points[:, 1])], axis=1)  # [N, 2]
         self.length = float(self.s[-1])
         self.bounds = (self.xy.min(axis=0), self.xy.max(axis=0))  # axis-aligned box [m]
+        self.bounds_py = (tuple(self.bounds[0].tolist()), tuple(self.bounds[1].tolist()))
         self.step = float(self.s[1] - self.s[0])
         d = np.diff(self.xy, axis=0)  # [N-1, 2]
         self.seg_len = np.linalg.norm(d, axis=1)
@@ -95,6 +96,36 @@ class Polyline:
         f = min(max(ds / self.step, 0.0), 1.0)
         h = vh[i] + (vh[i + 1] - vh[i]) * f
         return x, y, (h + math.pi) % (2.0 * math.pi) - math.pi
+
+    def project_point(self, x: float, y: float, s_guess: float) -> tuple[float, float, float]:
+        """Frenet (s, d) and route heading of one point, by a local search from `s_guess`.
+
+        Walks segment by segment from the guess to the nearest one, so it costs a few
+        microseconds where `project` costs tens; it finds the nearest point of the stretch the
+        guess lies on (the global one wherever the route does not double back within a few
+        metres of the point). Same conventions as `project`.
+        """
+        xy, tan, vh = self._py
+        n_seg = len(xy) - 1
+        i = min(max(int(s_guess / self.step), 0), n_seg - 1)
+        direction = 0
+        while True:
+            t = (x - xy[i][0]) * tan[i][0] + (y - xy[i][1]) * tan[i][1]
+            if t < 0.0 and i > 0 and direction <= 0:
+                i, direction = i - 1, -1
+            elif t > self.step and i < n_seg - 1 and direction >= 0:
+                i, direction = i + 1, 1
+            else:
+                break
+        if 0 < i:
+            t = max(t, 0.0)
+        if i < n_seg - 1:
+            t = min(t, self.step)
+        s = i * self.step + t
+        d = tan[i][0] * (y - xy[i][1]) - tan[i][1] * (x - xy[i][0])
+        f = min(max(t / self.step, 0.0), 1.0)
+        h = vh[i] + (vh[i + 1] - vh[i]) * f
+        return s, d, (h + math.pi) % (2.0 * math.pi) - math.pi
 
     def _index(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         i = np.clip((np.asarray(s) / self.step).astype(np.int64), 0, len(self.s) - 2)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from padai.geometry import box_corners, ccw, convex_overlap
+from padai.geometry import box_corners_one, ccw, convex_overlap
 from padai.road import Lane, Polyline, RoadMap, fillet
 from padai.scenario import Scenario, sample
 from padai.traffic import Traffic, spawn_agent
@@ -137,10 +137,9 @@ class Simulator:
         self.config = config
         self.road = build_road(scenario)
         self.buildings = [ccw(np.array(b.polygon)) for b in scenario.buildings]
-        # Buildings with the same vertex count are tested against the ego in one batch.
-        self._building_groups = {}
-        for i, b in enumerate(self.buildings):
-            self._building_groups.setdefault(len(b), []).append(i)
+        # Axis-aligned boxes of the buildings [B, 2, 2], so most steps skip the polygon tests.
+        self._building_boxes = np.array(
+            [[b.min(axis=0), b.max(axis=0)] for b in self.buildings]).reshape(-1, 2, 2)
         self._building_edges = occluder_edges(self.buildings)
         self.record: EpisodeRecord | None = None
 
@@ -198,8 +197,7 @@ class Simulator:
             x, y, yaw, v = traj.sample(t1)
             v = float(np.clip(v, ego.v_mps - lim.brake_max_mps2 * dt,
                               ego.v_mps + lim.accel_max_mps2 * dt))
-            s, d = path.project(np.array([[x, y]]), (ego.s_m - 20.0, ego.s_m + 20.0))
-            s, d = float(s[0]), float(d[0])
+            s, d, _ = path.project_point(x, y, ego.s_m + ego.v_mps * dt)
         else:  # brake in lane, keeping the lateral offset
             v = max(0.0, ego.v_mps - lim.fallback_decel_mps2 * dt)
             s = ego.s_m + 0.5 * (ego.v_mps + v) * dt
@@ -209,8 +207,9 @@ class Simulator:
         return EgoState(round(t1, 9), x, y, yaw, v, (v - ego.v_mps) / dt, s, d)
 
     def ego_corners(self) -> np.ndarray:
+        """Corners [4, 2] of the ego's footprint."""
         e, sp = self.ego, self.scenario.ego
-        return box_corners(e.x_m, e.y_m, e.yaw_rad, sp.length_m, sp.width_m)[0]
+        return box_corners_one(e.x_m, e.y_m, e.yaw_rad, sp.length_m, sp.width_m)
 
     def sensor_xy(self) -> np.ndarray:
         e = self.ego
@@ -226,11 +225,14 @@ class Simulator:
             self.outcome = Outcome.COLLISION
             self.reason = f'collision with agent {act[int(np.argmax(hit))].agent_id}'
             return
-        for idx in self._building_groups.values():
-            hit = convex_overlap(ego_box, np.stack([self.buildings[i] for i in idx]))
-            if hit.any():
-                b = self.scenario.buildings[idx[int(np.argmax(hit))]]
-                self.outcome, self.reason = Outcome.COLLISION, f'collision with building {b.building_id}'
+        lo, hi = ego_box.min(axis=0), ego_box.max(axis=0)
+        bb = self._building_boxes
+        near = ((bb[:, 0] <= hi) & (bb[:, 1] >= lo)).all(axis=1)
+        for i in np.flatnonzero(near):
+            if convex_overlap(ego_box, self.buildings[i][None])[0]:
+                b = self.scenario.buildings[i]
+                self.outcome = Outcome.COLLISION
+                self.reason = f'collision with building {b.building_id}'
                 return
         if not self.road.on_road(ego_box).all():
             self.outcome, self.reason = Outcome.OFFROAD, 'ego left the drivable area'
@@ -244,11 +246,11 @@ class Simulator:
         foot = self.traffic.footprints()
         edges = self._building_edges
         if len(foot):
-            edges = np.concatenate([edges, occluder_edges(list(foot))])
+            edges = np.concatenate([edges, occluder_edges(foot)])
         origin = self.sensor_xy()
-        region = visible_region(origin, self.scenario.sensor.range_m, edges,
-                                self.config.arc_tolerance_m)
-        seen = observed_mask(region, foot)
+        range_m = self.scenario.sensor.range_m
+        region = visible_region(origin, range_m, edges, self.config.arc_tolerance_m)
+        seen = observed_mask(region, foot, origin, range_m)
         states = np.array([[*pose, ag.v_mps, ag.spec.length_m, ag.spec.width_m]
                            for ag, pose in zip(act, self.traffic.poses)]).reshape(-1, 6)
         for ag, st, s in zip(act, states, seen):

@@ -7,6 +7,7 @@ one only brakes for what is physically in its path.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,12 @@ class Agent:
     committed: bool = False  # a yielding driver that has passed its stop line
     conflict_s_m: float | None = None  # where its route crosses the ego route (own s)
     ego_conflict_s_m: float | None = None  # the same place as ego route s
+    speed_profile: list[float] | None = None  # curve_speed_profile of its route, per vertex
+
+    def desired_speed_here(self) -> float:
+        """Its desired speed, lowered ahead of curves [m/s]."""
+        return min(self.desired_speed_mps,
+                   _profile_at(self.speed_profile, self.route.step, self.s_m))
 
     def pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of the agent's centre."""
@@ -46,32 +53,39 @@ class Agent:
 def idm_accel(v: float, v0: float, gap_m: float, dv: float, p: IdmSpec) -> float:
     """Intelligent Driver Model acceleration [m/s^2]; gap_m = inf means a free road."""
     free = 1.0 - (v / max(v0, 0.1)) ** p.delta
-    if not np.isfinite(gap_m):
-        return float(np.clip(p.accel_mps2 * free, -p.brake_max_mps2, p.accel_mps2))
+    if not math.isfinite(gap_m):
+        return min(max(p.accel_mps2 * free, -p.brake_max_mps2), p.accel_mps2)
     s_star = p.min_gap_m + max(0.0, v * p.time_headway_s + v * dv / (
-        2.0 * np.sqrt(p.accel_mps2 * p.decel_mps2)))
+        2.0 * math.sqrt(p.accel_mps2 * p.decel_mps2)))
     acc = p.accel_mps2 * (free - (s_star / max(gap_m, 0.1)) ** 2)
-    return float(np.clip(acc, -p.brake_max_mps2, p.accel_mps2))
+    return min(max(acc, -p.brake_max_mps2), p.accel_mps2)
 
 
-def curve_speed(route: Polyline, s_m: float, v0: float, decel_mps2: float) -> float:
-    """Desired speed [m/s] at s_m so that the driver can slow comfortably for curves ahead."""
-    lo = int(max(0.0, s_m) / route.step)
-    hi = min(len(route.s), lo + int(_LOOKAHEAD_M / route.step) + 1)
-    kappa = np.abs(route.curvature_v[lo:hi])
-    v_curve = np.sqrt(_LAT_ACCEL_MPS2 / np.maximum(kappa, 1e-6))
-    dist = np.maximum(route.s[lo:hi] - s_m, 0.0)
-    allowed = np.sqrt(v_curve ** 2 + 2.0 * decel_mps2 * dist)
-    return float(min(v0, allowed.min())) if len(allowed) else v0
+def curve_speed_profile(route: Polyline, decel_mps2: float) -> np.ndarray:
+    """Highest speed [m/s] at each route vertex from which a driver can still slow at
+    `decel_mps2` for every curve ahead (lateral acceleration at most _LAT_ACCEL_MPS2)."""
+    v_curve = np.sqrt(_LAT_ACCEL_MPS2 / np.maximum(np.abs(route.curvature_v), 1e-6))
+    allowed = v_curve.copy()
+    ds = np.diff(route.s)
+    for i in range(len(allowed) - 2, -1, -1):  # backwards: allowed[i] <= reach of allowed[i+1]
+        allowed[i] = min(allowed[i], math.sqrt(allowed[i + 1] ** 2 + 2.0 * decel_mps2 * ds[i]))
+    return allowed
+
+
+def _profile_at(profile: list[float], step: float, s_m: float) -> float:
+    i = min(max(int(s_m / step), 0), len(profile) - 2)
+    f = min(max(s_m / step - i, 0.0), 1.0)
+    return profile[i] + (profile[i + 1] - profile[i]) * f
 
 
 def free_drive(route: Polyline, v0: float, p: IdmSpec, until_s_m: float, dt_s: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, arc lengths and speeds of a driver alone on its route from s = 0 to until_s_m."""
-    s, v = 0.0, curve_speed(route, 0.0, v0, p.decel_mps2)
+    profile = curve_speed_profile(route, p.decel_mps2).tolist()
+    s, v = 0.0, min(v0, profile[0])
     ts, ss, vs = [0.0], [s], [v]
     while s < until_s_m and len(ts) < 100000:
-        acc = idm_accel(v, curve_speed(route, s, v0, p.decel_mps2), np.inf, 0.0, p)
+        acc = idm_accel(v, min(v0, _profile_at(profile, route.step, s)), math.inf, 0.0, p)
         v_new = max(0.0, v + acc * dt_s)
         s += 0.5 * (v + v_new) * dt_s
         v = v_new
@@ -101,9 +115,10 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
     crossing = route_crossing(route, road.route_path)
     conflict_s, ego_conflict_s = crossing if crossing else (None, None)
     spawn_time = 0.0
+    profile = curve_speed_profile(route, spec.idm.decel_mps2).tolist()
     if spec.start_s_m is not None:
         s0 = sample(rng, spec.start_s_m)
-        v_start = curve_speed(route, s0, v, spec.idm.decel_mps2)
+        v_start = min(v, _profile_at(profile, route.step, s0))
     else:
         at_s = spec.arrival.at_s_m if spec.arrival.at_s_m is not None else conflict_s
         if at_s is None:
@@ -122,42 +137,49 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
             s0, v_start = float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
     return Agent(agent_id=agent_id, spec=spec, route=route, desired_speed_mps=v,
                  spawn_time_s=spawn_time, s_m=s0, v_mps=v_start, conflict_s_m=conflict_s,
-                 ego_conflict_s_m=ego_conflict_s)
+                 ego_conflict_s_m=ego_conflict_s, speed_profile=profile)
 
 
-def _leader_gap(agent: Agent, poses: np.ndarray, dims: np.ndarray, speed: np.ndarray
-                ) -> tuple[float, float]:
+# A body in the path: (x, y, yaw, length, width, speed, s on this route or None).
+Body = tuple[float, float, float, float, float, float, float | None]
+
+
+def _leader_gap(agent: Agent, others: list[Body]) -> tuple[float, float]:
     """Gap [m] to and along-route speed [m/s] of the nearest body in the agent's path.
 
-    poses [N, 3] (x, y, yaw), dims [N, 2] (length, width), speed [N]: every other vehicle.
-    A body's extent along and across the route follows from its yaw relative to the route at
-    its projection (exact where the route is straight there).
+    A body that drives on the agent's very route carries its arc length there, so its gap is
+    exact in one dimension. Others are projected onto the route; their extent along and across
+    it follows from their yaw relative to the route there (exact where the route is straight).
+    Plain floats throughout: with a handful of bodies numpy's call overhead would dominate.
     """
-    if len(poses) == 0:
-        return np.inf, 0.0
     half_len = 0.5 * agent.spec.length_m
-    x, y, _ = agent.pose()
-    lo, hi = agent.route.bounds
-    margin = 15.0
-    near = ((np.hypot(poses[:, 0] - x, poses[:, 1] - y) < _LOOKAHEAD_M + half_len + margin)
-            & (poses[:, 0] > lo[0] - margin) & (poses[:, 0] < hi[0] + margin)
-            & (poses[:, 1] > lo[1] - margin) & (poses[:, 1] < hi[1] + margin))
-    if not near.any():
-        return np.inf, 0.0
-    poses, dims, speed = poses[near], dims[near], speed[near]
-    window = (agent.s_m - half_len - 15.0, agent.s_m + _LOOKAHEAD_M + half_len + 15.0)
-    s, d = agent.route.project(poses[:, :2], window)
-    rel = poses[:, 2] - agent.route.heading(s)
-    c, sn = np.abs(np.cos(rel)), np.abs(np.sin(rel))
-    along = 0.5 * (dims[:, 0] * c + dims[:, 1] * sn)  # half extent along the route
-    across = 0.5 * (dims[:, 0] * sn + dims[:, 1] * c)  # half extent across it
-    gap = s - along - (agent.s_m + half_len)  # [N]
-    in_path = ((np.abs(d) - across <= 0.5 * agent.spec.width_m + 0.2)
-               & (gap > -half_len) & (gap < _LOOKAHEAD_M))
-    if not in_path.any():
-        return np.inf, 0.0
-    k = int(np.argmin(np.where(in_path, gap, np.inf)))
-    return max(float(gap[k]), 0.0), float(speed[k] * np.cos(rel[k]))
+    half_w = 0.5 * agent.spec.width_m + 0.2
+    front = agent.s_m + half_len
+    x, y, yaw = agent.pose()
+    ch, sh = math.cos(yaw), math.sin(yaw)
+    (lo_x, lo_y), (hi_x, hi_y) = agent.route.bounds_py
+    margin = 10.0  # half a lane plus the largest half-extent of a vehicle [m]
+    reach2 = (_LOOKAHEAD_M + half_len + margin) ** 2
+    best_gap, best_v = math.inf, 0.0
+    for ox, oy, oyaw, length, width, speed, s_same in others:
+        if s_same is not None:
+            gap, v_along = s_same - 0.5 * length - front, speed
+        else:
+            rx, ry = ox - x, oy - y
+            fwd = rx * ch + ry * sh
+            if (rx * rx + ry * ry > reach2 or fwd < -half_len - margin or ox < lo_x - margin
+                    or ox > hi_x + margin or oy < lo_y - margin or oy > hi_y + margin):
+                continue
+            s, d, heading = agent.route.project_point(ox, oy, agent.s_m + fwd)
+            rel = oyaw - heading
+            c, sn = abs(math.cos(rel)), abs(math.sin(rel))
+            if abs(d) - 0.5 * (length * sn + width * c) > half_w:
+                continue
+            gap = s - 0.5 * (length * c + width * sn) - front
+            v_along = speed * math.cos(rel)
+        if -half_len < gap < min(_LOOKAHEAD_M, best_gap):
+            best_gap, best_v = gap, v_along
+    return (max(best_gap, 0.0), best_v) if best_gap < math.inf else (math.inf, 0.0)
 
 
 class Traffic:
@@ -199,21 +221,23 @@ class Traffic:
         ego_pose: (x, y, yaw); ego_dims: (length, width) [m]; ego_route_s: ego arc length [m].
         """
         act = self._active
-        poses = np.concatenate([ego_pose[None], self.poses])  # [1 + N, 3], ego first
-        dims = np.array([ego_dims] + [(ag.spec.length_m, ag.spec.width_m) for ag in act])
-        speed = np.array([ego_v] + [ag.v_mps for ag in act])
+        ego: Body = (float(ego_pose[0]), float(ego_pose[1]), float(ego_pose[2]), ego_dims[0],
+                     ego_dims[1], ego_v, None)
+        bodies: list[Body] = [(p[0], p[1], p[2], ag.spec.length_m, ag.spec.width_m, ag.v_mps,
+                               ag.s_m) for ag, p in zip(act, self.poses.tolist())]
         accels = []
         for i, ag in enumerate(act):
-            others = np.arange(len(poses)) != i + 1
-            gap, v_lead = _leader_gap(ag, poses[others], dims[others], speed[others])
+            others = [ego] + [b if act[j].spec.route == ag.spec.route else b[:6] + (None,)
+                              for j, b in enumerate(bodies) if j != i]
+            gap, v_lead = _leader_gap(ag, others)
             if ag.spec.yielding and not ag.committed:
                 stop_gap = ag.spec.stop_line_s_m - (ag.s_m + 0.5 * ag.spec.length_m)
                 if stop_gap <= 0.0:
                     ag.committed = True
                 elif self._must_wait(ag, ego_route_s, ego_v, ego_dims[0]) and stop_gap < gap:
                     gap, v_lead = stop_gap, 0.0
-            v0 = curve_speed(ag.route, ag.s_m, ag.desired_speed_mps, ag.spec.idm.decel_mps2)
-            accels.append(idm_accel(ag.v_mps, v0, gap, ag.v_mps - v_lead, ag.spec.idm))
+            accels.append(idm_accel(ag.v_mps, ag.desired_speed_here(), gap, ag.v_mps - v_lead,
+                                    ag.spec.idm))
         for ag, acc in zip(act, accels):
             v_new = max(0.0, ag.v_mps + acc * dt_s)
             ag.s_m += 0.5 * (ag.v_mps + v_new) * dt_s

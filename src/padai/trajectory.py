@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,11 +45,24 @@ class Trajectory:
         return Trajectory(t, x, y, yaw, v, a)
 
     def sample(self, t: float) -> tuple[float, float, float, float]:
-        """(x, y, yaw, v) at absolute time t, linear in x, y, v and in unwrapped yaw."""
-        yaw = np.unwrap(self.yaw_rad)
-        vals = [float(np.interp(t, self.t_s, arr)) for arr in (self.x_m, self.y_m, yaw, self.v_mps)]
-        vals[2] = float(wrap_angle(vals[2]))
-        return tuple(vals)
+        """(x, y, yaw, v) at absolute time t: linear between samples (yaw the short way round),
+        held at the ends."""
+        ts = self.t_s
+        i = int(np.searchsorted(ts, t, side='right')) - 1
+        if i < 0:
+            i, f = 0, 0.0
+        elif i >= len(ts) - 1:
+            i, f = len(ts) - 2, 1.0
+        else:
+            f = float((t - ts[i]) / (ts[i + 1] - ts[i]))
+        j = i + 1
+
+        def lerp(a: np.ndarray) -> float:
+            return float(a[i] + (a[j] - a[i]) * f)
+
+        dyaw = (self.yaw_rad[j] - self.yaw_rad[i] + math.pi) % (2.0 * math.pi) - math.pi
+        yaw = (float(self.yaw_rad[i] + dyaw * f) + math.pi) % (2.0 * math.pi) - math.pi
+        return lerp(self.x_m), lerp(self.y_m), yaw, lerp(self.v_mps)
 
 
 def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
@@ -65,7 +79,7 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
         return f'trajectory has {n} points (need at least 2)'
     if any(len(a) != n for a in arrays):
         return 'trajectory arrays differ in length'
-    if not all(np.isfinite(a).all() for a in arrays):
+    if not np.isfinite(np.stack(arrays)).all():
         return 'trajectory holds NaN or infinite values'
     dt = np.diff(traj.t_s)
     if (dt <= 0.0).any():

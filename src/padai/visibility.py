@@ -21,8 +21,11 @@ def _arc_rays(range_m: float, arc_tolerance_m: float) -> int:
     return max(16, int(np.ceil(2.0 * np.pi / dtheta)))
 
 
-def occluder_edges(polygons: list[np.ndarray]) -> np.ndarray:
-    """Edges [M, 2, 2] of a list of closed polygons [V_i, 2]."""
+def occluder_edges(polygons: list[np.ndarray] | np.ndarray) -> np.ndarray:
+    """Edges [M, 2, 2] of closed polygons: a list of [V_i, 2] or an array [N, V, 2]."""
+    if isinstance(polygons, np.ndarray):  # [N, V, 2]: all at once
+        nxt = np.roll(polygons, -1, axis=1)
+        return np.stack([polygons, nxt], axis=2).reshape(-1, 2, 2)
     if not polygons:
         return np.zeros((0, 2, 2))
     return np.concatenate([np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polygons])
@@ -32,23 +35,26 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
                    arc_tolerance_m: float = 0.05) -> np.ndarray:
     """Visible region from `origin` [2] as a counter-clockwise star polygon [K, 2].
 
-    edges: [M, 2, 2] occluding segments (see `occluder_edges`). Occluders are opaque; the sensor
-    sees up to `range_m`.
+    edges: [M, 2, 2] occluding segments of counter-clockwise polygons (see `occluder_edges`).
+    Occluders are opaque; the sensor sees up to `range_m`.
     """
     origin = np.asarray(origin, dtype=np.float64)
     a = edges[:, 0, :] - origin  # [M, 2] edge starts relative to the sensor
     e = edges[:, 1, :] - edges[:, 0, :]  # [M, 2] edge vectors
-    # Keep edges that come within range (distance from the sensor to the segment).
+    # Only edges that face the sensor can be the first thing a ray meets (the back of a closed
+    # polygon is always behind its front), and only those that come within range.
+    num_t = a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]  # [M] a x e, negative for front faces
     t = np.clip(-np.einsum('mk,mk->m', a, e) / np.maximum(np.einsum('mk,mk->m', e, e), 1e-12),
                 0.0, 1.0)
     closest = a + t[:, None] * e
-    near = np.einsum('mk,mk->m', closest, closest) < range_m * range_m
-    a, e = a[near], e[near]
+    keep = (num_t < 0.0) & (np.einsum('mk,mk->m', closest, closest) < range_m * range_m)
+    a, e, num_t = a[keep], e[keep], num_t[keep]
 
     n_arc = _arc_rays(range_m, arc_tolerance_m)
     angles = [np.linspace(-np.pi, np.pi, n_arc, endpoint=False)]
     if len(a):
-        vert = np.arctan2(a[:, 1], a[:, 0])
+        ends = np.concatenate([a, a + e])
+        vert = np.arctan2(ends[:, 1], ends[:, 0])
         angles += [vert - _EPS_RAD, vert, vert + _EPS_RAD]
         # Where edges cross the range circle: |a + u e| = r, u in [0, 1].
         qa = np.einsum('mk,mk->m', e, e)
@@ -70,7 +76,6 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
     if len(a):
         # Ray o + t d meets segment a + u e where t = (a x e) / (d x e), u = (a x d) / (d x e).
         denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # [K, M]
-        num_t = a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]  # [M]
         num_u = a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]  # [K, M]
         with np.errstate(divide='ignore', invalid='ignore'):
             t_hit = num_t[None, :] / denom
@@ -83,11 +88,22 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
     return origin + d * dist[:, None]
 
 
-def observed_mask(region: np.ndarray, footprints: np.ndarray) -> np.ndarray:
-    """Which footprints [N, 4, 2] intersect the visible region polygon [K, 2]; bool [N]."""
+def observed_mask(region: np.ndarray, footprints: np.ndarray, origin: np.ndarray | None = None,
+                  range_m: float = np.inf) -> np.ndarray:
+    """Which footprints [N, 4, 2] intersect the visible region polygon [K, 2]; bool [N].
+
+    With the sensor `origin` and `range_m`, footprints wholly out of range are rejected without
+    the polygon test.
+    """
+    out = np.zeros(len(footprints), dtype=bool)
     if len(footprints) == 0:
-        return np.zeros(0, dtype=bool)
-    poly = shapely.Polygon(region)
-    shapely.prepare(poly)
-    boxes = shapely.polygons(footprints)
-    return shapely.intersects(poly, boxes)
+        return out
+    candidates = np.ones(len(footprints), dtype=bool)
+    if origin is not None:
+        centre = footprints.mean(axis=1)  # [N, 2]
+        radius = np.sqrt(((footprints - centre[:, None]) ** 2).sum(-1).max(-1))
+        candidates = ((centre - origin) ** 2).sum(-1) <= (range_m + radius) ** 2
+    if candidates.any():
+        poly = shapely.Polygon(region)
+        out[candidates] = shapely.intersects(poly, shapely.polygons(footprints[candidates]))
+    return out

@@ -1,0 +1,103 @@
+"""`make bench`: simulator throughput and visibility latency, pinned to one core.
+
+    python -m padai.bench [--episodes N]
+
+Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
+visibility and observation for every step); the constant-speed planner that feeds it is timed
+apart. The crossroad is also run with four crossing agents (its `both` mode doubled).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import time
+
+import numpy as np
+
+from padai.planners import ConstantSpeedPlanner
+from padai.scenario import Scenario, load_scenario
+from padai.sim import Outcome, Simulator
+from padai.visibility import occluder_edges, visible_region
+
+
+def crossroad_four_agents() -> Scenario:
+    """The crossroad with a `four` mode: the `both` pair and a second pair 3-5 s later."""
+    sc = load_scenario('crossroad')
+    both = sc.modes['both']
+    later = tuple(dataclasses.replace(
+        a, name=f'{a.name}_2', arrival=dataclasses.replace(a.arrival, offset_s=(3.0, 5.0)))
+        for a in both.agents)
+    four = dataclasses.replace(both, name='four', agents=both.agents + later)
+    return dataclasses.replace(sc, modes={**sc.modes, 'four': four})
+
+
+def bench_scenario(scenario: Scenario, modes: tuple[str, ...], episodes: int) -> dict:
+    sim = Simulator(scenario)
+    planner = ConstantSpeedPlanner()
+    step_s, plan_s, vis_s, agents = [], 0.0, [], []
+    for mode in modes:
+        for seed in range(episodes):
+            planner.reset(scenario)
+            obs = sim.reset(mode, seed)
+            while True:
+                t0 = time.perf_counter()
+                traj = planner.plan(obs)
+                t1 = time.perf_counter()
+                res = sim.step(traj)
+                step_s.append(time.perf_counter() - t1)
+                plan_s += t1 - t0
+                agents.append(len(sim.traffic.active()))
+                # Time the visibility polygon alone on the same scene.
+                edges = sim._building_edges
+                foot = sim.traffic.footprints()
+                if len(foot):
+                    edges = np.concatenate([edges, occluder_edges(list(foot))])
+                t2 = time.perf_counter()
+                visible_region(sim.sensor_xy(), scenario.sensor.range_m, edges,
+                               sim.config.arc_tolerance_m)
+                vis_s.append(time.perf_counter() - t2)
+                obs = res.observation
+                if res.outcome is not Outcome.RUNNING:
+                    break
+    step = np.array(step_s)
+    vis = np.array(vis_s) * 1e3
+    return {'steps': len(step), 'steps_per_s': len(step) / step.sum(),
+            'step_p50_ms': float(np.percentile(step, 50) * 1e3),
+            'step_p99_ms': float(np.percentile(step, 99) * 1e3),
+            'plan_ms': plan_s / len(step) * 1e3, 'mean_agents': float(np.mean(agents)),
+            'vis_p50_ms': float(np.percentile(vis, 50)),
+            'vis_p99_ms': float(np.percentile(vis, 99))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
+    args = parser.parse_args(argv)
+    if hasattr(os, 'sched_setaffinity'):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
+          f'python {platform.python_version()}, numpy {np.__version__}; pinned to one core')
+    rows = []
+    for name in ('overtake', 't_intersection', 'crossroad'):
+        sc = load_scenario(name)
+        rows.append((f'{name} (all modes)', bench_scenario(sc, sc.mode_names, args.episodes)))
+    four = bench_scenario(crossroad_four_agents(), ('four',), args.episodes)
+    rows.append(('crossroad, four agents', four))
+    head = (f'{"scenario":<26} {"steps":>6} {"agents":>6} {"steps/s":>8} {"step p50":>9} '
+            f'{"step p99":>9} {"vis p50":>8} {"vis p99":>8} {"plan":>7}')
+    print(head)
+    print('-' * len(head))
+    for label, r in rows:
+        print(f'{label:<26} {r["steps"]:>6} {r["mean_agents"]:>6.1f} {r["steps_per_s"]:>8.0f} '
+              f'{r["step_p50_ms"]:>7.3f}ms {r["step_p99_ms"]:>7.3f}ms {r["vis_p50_ms"]:>6.3f}ms '
+              f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
+    print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
