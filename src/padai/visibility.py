@@ -9,16 +9,23 @@ through the hit points is the exact visible region up to that arc tolerance.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import shapely
 
 _EPS_RAD = 1e-5
 
 
-def _arc_rays(range_m: float, arc_tolerance_m: float) -> int:
+@functools.lru_cache(maxsize=32)
+def _arc_angles(range_m: float, arc_tolerance_m: float) -> np.ndarray:
+    """Uniform ray angles [rad] fine enough that chords stay within the tolerance of the arc."""
     # Sagitta of a chord spanning dtheta: r (1 - cos(dtheta / 2)) <= tol.
     dtheta = 2.0 * np.arccos(max(-1.0, 1.0 - arc_tolerance_m / range_m))
-    return max(16, int(np.ceil(2.0 * np.pi / dtheta)))
+    n = max(16, int(np.ceil(2.0 * np.pi / dtheta)))
+    angles = np.linspace(-np.pi, np.pi, n, endpoint=False)
+    angles.setflags(write=False)
+    return angles
 
 
 def occluder_edges(polygons: list[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -50,8 +57,7 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
     keep = (num_t < 0.0) & (np.einsum('mk,mk->m', closest, closest) < range_m * range_m)
     a, e, num_t = a[keep], e[keep], num_t[keep]
 
-    n_arc = _arc_rays(range_m, arc_tolerance_m)
-    angles = [np.linspace(-np.pi, np.pi, n_arc, endpoint=False)]
+    angles = [_arc_angles(float(range_m), float(arc_tolerance_m))]
     if len(a):
         ends = np.concatenate([a, a + e])
         vert = np.arctan2(ends[:, 1], ends[:, 0])
@@ -75,15 +81,16 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
     dist = np.full(len(theta), range_m)
     if len(a):
         # Ray o + t d meets segment a + u e where t = (a x e) / (d x e), u = (a x d) / (d x e).
+        # Front faces have a x e < 0, so a hit ahead (t > 0) needs d x e < 0, and then
+        # 0 <= u <= 1 reads denom <= a x d <= 0: no division needed to decide.
         denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # [K, M]
         num_u = a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]  # [K, M]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            t_hit = num_t[None, :] / denom
-            u_hit = num_u / denom
         # A little slack on u so that a ray cast exactly at a vertex cannot slip between the
         # two edges that meet there through rounding.
-        valid = (t_hit > 0.0) & (u_hit >= -1e-9) & (u_hit <= 1.0 + 1e-9)
-        t_hit = np.where(valid, t_hit, np.inf)
+        slack = 1e-9 * np.abs(denom)
+        valid = (denom < 0.0) & (num_u <= slack) & (num_u >= denom - slack)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_hit = np.where(valid, num_t[None, :] / denom, np.inf)
         dist = np.minimum(dist, t_hit.min(axis=1))
     return origin + d * dist[:, None]
 

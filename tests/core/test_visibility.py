@@ -107,3 +107,27 @@ def test_hidden_agents_never_reach_the_observation():
         obs = res.observation
         if res.outcome.name != 'RUNNING':
             break
+
+
+def shadow_reference(origin, range_m, boxes):
+    """Independent construction: the range disc minus each box's shadow (the hull of the box
+    and its vertices pushed radially far beyond range)."""
+    disc = shapely.Point(*origin).buffer(range_m, quad_segs=256)
+    shadows = []
+    for box in boxes:
+        rel = box - origin
+        far = origin + rel / np.linalg.norm(rel, axis=1, keepdims=True) * 10.0 * range_m
+        shadows.append(shapely.MultiPoint(np.concatenate([box, far])).convex_hull)
+    return disc.difference(shapely.union_all(shadows)) if shadows else disc
+
+
+@settings(max_examples=100, deadline=None)
+@given(scenes())
+def test_region_matches_an_independent_shadow_construction(scene):
+    boxes, range_m = scene
+    tol = 0.01
+    region = shapely.Polygon(visible_region(np.zeros(2), range_m, occluder_edges(boxes), tol))
+    reference = shadow_reference(np.zeros(2), range_m, boxes)
+    # Only the range arcs are approximated, by chords with sagitta <= tol, each losing at most
+    # 2/3 * tol * chord of area; along occluders the two agree exactly.
+    assert region.symmetric_difference(reference).area <= 0.7 * 2.0 * np.pi * range_m * tol
