@@ -111,12 +111,12 @@ def test_hidden_agents_never_reach_the_observation():
 
 def shadow_reference(origin, range_m, boxes):
     """Independent construction: the range disc minus each box's shadow (the hull of the box
-    and its vertices pushed radially far beyond range)."""
+    and its vertices pushed radially far enough that the hull has no edge within range)."""
     disc = shapely.Point(*origin).buffer(range_m, quad_segs=256)
     shadows = []
     for box in boxes:
         rel = box - origin
-        far = origin + rel / np.linalg.norm(rel, axis=1, keepdims=True) * 10.0 * range_m
+        far = origin + rel / np.linalg.norm(rel, axis=1, keepdims=True) * 1e4 * range_m
         shadows.append(shapely.MultiPoint(np.concatenate([box, far])).convex_hull)
     return disc.difference(shapely.union_all(shadows)) if shadows else disc
 
