@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import time
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,12 +14,22 @@ from padai.sim import EpisodeRecord, Outcome, Simulator
 
 
 def run_episode(sim: Simulator, planner: Planner, mode: str | None, seed: int,
-                until_s: float | None = None) -> EpisodeRecord:
-    """Run one episode to its end (or to simulation time `until_s`); returns its record."""
+                until_s: float | None = None,
+                plan_times: list[float] | None = None) -> EpisodeRecord:
+    """Run one episode to its end (or to simulation time `until_s`); returns its record.
+
+    If `plan_times` is given, the wall time of each `planner.plan` call [s] is appended to it.
+    """
     planner.reset(sim.scenario)
     obs = sim.reset(mode, seed)
     while until_s is None or obs.t_s < until_s - 1e-9:
-        res = sim.step(planner.plan(obs))
+        if plan_times is None:
+            traj = planner.plan(obs)
+        else:
+            t0 = time.perf_counter()
+            traj = planner.plan(obs)
+            plan_times.append(time.perf_counter() - t0)
+        res = sim.step(traj)
         obs = res.observation
         if res.outcome is not Outcome.RUNNING:
             break
@@ -42,9 +54,15 @@ class Summary:
 
     @staticmethod
     def of(records: list[EpisodeRecord]) -> 'Summary':
-        n = len(records)
-        counts = Counter(r.outcome for r in records)
-        speeds = [mean_speed(r) for r in records if r.outcome is Outcome.SUCCESS]
+        return Summary.of_outcomes((r.outcome, mean_speed(r)) for r in records)
+
+    @staticmethod
+    def of_outcomes(runs: Iterable[tuple[Outcome, float]]) -> 'Summary':
+        """From (outcome, mean ego speed [m/s]) per episode."""
+        runs = list(runs)
+        n = len(runs)
+        counts = Counter(outcome for outcome, _ in runs)
+        speeds = [v for outcome, v in runs if outcome is Outcome.SUCCESS]
         return Summary(n, counts[Outcome.SUCCESS] / n, counts[Outcome.COLLISION] / n,
                        counts[Outcome.TIMEOUT] / n, counts[Outcome.OFFROAD] / n,
                        float(np.mean(speeds)) if speeds else float('nan'))
