@@ -2,8 +2,9 @@
 
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
+from padai.planners.rsa import RsaPlanner
 
-PLANNERS = {'constant_speed': ConstantSpeedPlanner}
+PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'rsa': RsaPlanner}
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:
