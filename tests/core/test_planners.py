@@ -1,0 +1,72 @@
+"""Every planner sees only what the ego perceives; the baselines behave as designed."""
+
+import numpy as np
+import pytest
+
+from padai.planners import PLANNERS, make_planner
+from padai.rollout import run_episode
+from padai.scenario import load_scenario
+from padai.sim import Outcome, Simulator
+
+
+@pytest.mark.parametrize('planner', sorted(PLANNERS))
+@pytest.mark.parametrize('name, hidden_mode', [('crossroad', 'both'), ('overtake', 'early'),
+                                               ('t_intersection', 'late')])
+def test_no_planner_can_see_a_hidden_agent(planner, name, hidden_mode):
+    """Two worlds, same seed, one with hidden agents: until one is observed, the planner must
+    make the same plans in both."""
+    sc = load_scenario(name)
+    worlds = [Simulator(sc), Simulator(sc)]
+    planners = [make_planner(planner), make_planner(planner)]
+    obs = [w.reset(mode, 3) for w, mode in zip(worlds, ('none', hidden_mode))]
+    assert len(worlds[1].traffic.agents) > len(worlds[0].traffic.agents)
+    for p in planners:
+        p.reset(sc)
+    steps = 0
+    while True:
+        hidden_ids = {a.agent_id for a in worlds[1].traffic.agents
+                      if a.agent_id > len(sc.agents)}
+        if {a.agent_id for a in obs[1].agents} & hidden_ids:
+            break  # a hidden agent has been seen: the worlds may now differ
+        plans = [p.plan(o) for p, o in zip(planners, obs)]
+        for field in ('t_s', 'x_m', 'y_m', 'yaw_rad', 'v_mps'):
+            np.testing.assert_allclose(getattr(plans[0], field), getattr(plans[1], field),
+                                       rtol=0, atol=1e-9)
+        results = [w.step(p) for w, p in zip(worlds, plans)]
+        obs = [r.observation for r in results]
+        steps += 1
+        if any(r.outcome is not Outcome.RUNNING for r in results):
+            break
+    assert steps > 5
+
+
+def test_rsa_never_overtakes_the_truck_behind_which_it_cannot_see():
+    sim = Simulator(load_scenario('overtake'))
+    for mode in ('none', 'several'):
+        rec = run_episode(sim, make_planner('rsa'), mode, 1)
+        assert rec.outcome is Outcome.SUCCESS
+        assert max(abs(st.ego.d_m) for st in rec.steps) < 0.2
+        truck_speed = sim.traffic.agents[0].desired_speed_mps
+        mean = np.mean([st.ego.v_mps for st in rec.steps])
+        assert mean < truck_speed + 1.5  # it follows the truck
+
+
+@pytest.mark.parametrize('name', ['t_intersection', 'crossroad'])
+def test_rsa_slows_for_the_blind_corner_and_is_safe(name):
+    sc = load_scenario(name)
+    sim = Simulator(sc)
+    rec = run_episode(sim, make_planner('rsa'), 'none', 0)
+    assert rec.outcome is Outcome.SUCCESS
+    near = [st.ego.v_mps for st in rec.steps if -20.0 < st.ego.x_m < 0.0]
+    assert min(near) < 0.6 * rec.steps[0].ego.v_mps  # it slowed right down before the corner
+    for mode in sc.mode_names:
+        for seed in range(4):
+            out = run_episode(sim, make_planner('rsa'), mode, seed).outcome
+            assert out is not Outcome.COLLISION, (mode, seed)
+
+
+def test_rsa_plans_are_always_accepted():
+    for name in ('overtake', 't_intersection', 'crossroad'):
+        sim = Simulator(load_scenario(name))
+        rec = run_episode(sim, make_planner('rsa'), sim.scenario.mode_names[-1], 2)
+        assert all(st.refused is None for st in rec.steps)

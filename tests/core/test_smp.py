@@ -1,0 +1,108 @@
+"""Semantic motion primitives: boundary conditions, continuity, feasibility, action mapping."""
+
+import numpy as np
+import pytest
+
+from padai.polynomial import evaluate, quintic
+from padai.road import Polyline
+from padai.scenario import VehicleLimits, load_scenario
+from padai.sim import Simulator
+from padai.smp import EndConditions, FrenetState, frenet_state, generate, quartic
+
+LIMITS = VehicleLimits(accel_max_mps2=3.5, brake_max_mps2=8.0, curvature_max_1pm=0.2,
+                       fallback_decel_mps2=4.0)
+STRAIGHT = Polyline(np.array([[0.0, 0.0], [500.0, 0.0]]))
+
+
+@pytest.mark.parametrize('x0, v0, a0, v1, T', [(0, 10, 0, 14, 3), (5, 3, -1, 0, 3),
+                                               (2, 0, 0.5, 8, 2)])
+def test_quartic_meets_its_boundary_conditions(x0, v0, a0, v1, T):
+    c = quartic(x0, v0, a0, v1, 0.0, T)
+    assert evaluate(c, 0.0) == pytest.approx(x0, abs=1e-6)
+    assert evaluate(c, 0.0, 1) == pytest.approx(v0, abs=1e-6)
+    assert evaluate(c, 0.0, 2) == pytest.approx(a0, abs=1e-6)
+    assert evaluate(c, T, 1) == pytest.approx(v1, abs=1e-6)
+    assert evaluate(c, T, 2) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_quintic_meets_its_boundary_conditions():
+    c = quintic(0.3, 0.5, -0.2, 3.5, 0.0, 0.0, 3.0)
+    for k, want in enumerate([0.3, 0.5, -0.2]):
+        assert evaluate(c, 0.0, k) == pytest.approx(want, abs=1e-6)
+    for k, want in enumerate([3.5, 0.0, 0.0]):
+        assert evaluate(c, 3.0, k) == pytest.approx(want, abs=1e-6)
+
+
+def test_primitive_reaches_its_end_conditions_and_is_continuous():
+    state = FrenetState(10.0, 11.0, 0.0, 0.0, 0.0, 0.0)
+    prim = generate(state, 14.0, 3.5, STRAIGHT, 2.0, LIMITS)
+    assert prim.infeasible is None
+    assert len(prim.t_s) == 31 and prim.t_s[0] == 2.0
+    np.testing.assert_allclose(np.diff(prim.t_s), 0.1)
+    assert prim.s_dot_mps[-1] == pytest.approx(14.0, abs=1e-6)
+    assert prim.d_m[-1] == pytest.approx(3.5, abs=1e-6)
+    assert prim.d_dot_mps[-1] == pytest.approx(0.0, abs=1e-6)
+    assert (prim.x_m[0], prim.y_m[0]) == pytest.approx((10.0, 0.0))
+    # Continuity: steps in position, speed and acceleration stay small at 0.1 s.
+    assert np.abs(np.diff(prim.x_m)).max() < 1.6
+    assert np.abs(np.diff(prim.v_mps)).max() < 0.4
+    assert np.abs(np.diff(prim.a_mps2)).max() < 0.5
+    assert prim.yaw_rad.max() > 0.05  # it turns into the passing lane
+
+
+def test_primitive_continues_from_a_previous_one():
+    first = generate(FrenetState(0.0, 8.0, 0.0, 0.0, 0.0, 0.0), 12.0, 2.0, STRAIGHT, 0.0,
+                     LIMITS)
+    k = 10  # replan after 1 s from the exact state of the first primitive
+    c_lon = quartic(0.0, 8.0, 0.0, 12.0, 0.0, 3.0)
+    c_lat = quintic(0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 3.0)
+    state = FrenetState(first.s_m[k], first.s_dot_mps[k], float(evaluate(c_lon, 1.0, 2)),
+                        first.d_m[k], first.d_dot_mps[k], float(evaluate(c_lat, 1.0, 2)))
+    second = generate(state, 12.0, 2.0, STRAIGHT, 1.0, LIMITS)
+    assert second.x_m[0] == pytest.approx(first.x_m[k])
+    assert second.v_mps[0] == pytest.approx(first.v_mps[k])
+    assert second.a_mps2[0] == pytest.approx(first.a_mps2[k], abs=0.1)
+
+
+@pytest.mark.parametrize('v0, v1, d1, words', [
+    (2.0, 30.0, 0.0, 'longitudinal acceleration'),
+    (25.0, 0.0, 0.0, 'deceleration'),
+    (15.0, 15.0, 12.0, 'lateral acceleration'),
+    (3.0, 3.0, 3.5, 'curvature'),
+])
+def test_infeasible_primitives_are_flagged(v0, v1, d1, words):
+    prim = generate(FrenetState(0.0, v0, 0.0, 0.0, 0.0, 0.0), v1, d1, STRAIGHT, 0.0, LIMITS)
+    assert prim.infeasible is not None and words in prim.infeasible
+
+
+def test_reversing_is_flagged():
+    prim = generate(FrenetState(0.0, 1.0, -3.0, 0.0, 0.0, 0.0), 0.0, 0.0, STRAIGHT, 0.0, LIMITS)
+    assert prim.infeasible is not None and 'reverses' in prim.infeasible
+
+
+def test_action_mapping_round_trip_and_scenario_ranges():
+    sc = load_scenario('overtake')
+    space = EndConditions.of(sc, 15.0)
+    assert space.from_action([-1, -1]) == (0.0, 0.0)
+    assert space.from_action([1, 1]) == (15.0, 3.5)
+    assert space.from_action([5, -5]) == (15.0, 0.0)  # clipped
+    v, d = space.from_action([0.2, -0.4])
+    np.testing.assert_allclose(space.to_action(v, d), [0.2, -0.4])
+    crossing = EndConditions.of(load_scenario('crossroad'), 13.9)
+    assert crossing.d_range_m == (0.0, 0.0)
+    assert crossing.from_action([0.0, 0.7])[1] == 0.0
+
+
+def test_simulator_follows_primitives_without_refusal():
+    sc = load_scenario('overtake')
+    sim = Simulator(sc)
+    obs = sim.reset('none', 0)
+    for k in range(40):
+        if k % 10 == 0:
+            prim = generate(frenet_state(obs.ego, obs.road.route_path), 14.0, 3.5,
+                            obs.road.route_path, obs.t_s, sc.ego.limits)
+            assert prim.infeasible is None
+        res = sim.step(prim.trajectory())
+        assert res.refused is None
+        obs = res.observation
+    assert obs.ego.d_m > 2.5  # it moved over towards the passing lane
