@@ -1,0 +1,204 @@
+"""The safety interaction mechanism (paper Sec. III.C): RSS on short-term predictions.
+
+Before a chosen primitive runs, and at every 0.1 s step while it runs, its remaining part is
+checked against fresh short-term predictions of the observed agents with RSS (loose parameters
+by default). When it stops satisfying RSS it is terminated: the ego executes the RSS proper
+response until the next decision and the decision is marked risky. The verdict says which
+agent and which rule triggered.
+
+Geometry: every body is placed in the Frenet frame of the ego route. Same- and opposite-
+direction pairs use RSS's longitudinal and lateral safe distances (`rss.check_pair`); crossing
+pairs (relative heading between 45 and 135 degrees) use the conflict-zone rule
+(`rss.check_crossing`), the zone being where the other's predicted straight path crosses the
+ego's lane offset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from padai.polynomial import evaluate, quintic
+from padai.predictor import Prediction, Predictor
+from padai.road import Polyline
+from padai.rss import Body, RssParams, check_crossing, check_pair, rss_preset
+from padai.sim import EgoState, Observation, Outcome, Simulator, StepResult
+from padai.smp import Primitive
+from padai.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Settings of the mechanism."""
+
+    rss_preset: str = 'loose'  # RSS parameter preset (see padai.rss)
+    horizon_s: float = 1.0  # short-term prediction and check horizon [s]
+    dt_s: float = 0.1  # check resolution [s]
+    crossing_look_m: float = 60.0  # how far along its heading a crossing agent is followed [m]
+
+
+@dataclass(frozen=True)
+class SafetyVerdict:
+    safe: bool
+    agent_id: int | None = None  # the agent that triggered, if any
+    rule: str = ''  # the RSS rule that triggered, '' when safe
+    t_s: float | None = None  # predicted time of the violation [s]
+    margin_m: float = math.inf  # tightest margin found (negative when unsafe) [m]
+
+
+def _crossing_zone(path: Polyline, d_ego: float, pred: Prediction, look_m: float
+                   ) -> float | None:
+    """Arc length on the ego route where the agent's straight predicted path crosses the ego's
+    lateral offset d_ego, or None when it does not within look_m."""
+    c, s = math.cos(pred.yaw_rad[0]), math.sin(pred.yaw_rad[0])
+    ray = np.arange(0.0, look_m, 0.5)  # [M]
+    pts = np.stack([pred.x_m[0] + c * ray, pred.y_m[0] + s * ray], axis=1)
+    s_r, d_r = path.project(pts)
+    side = np.sign(d_r - d_ego)
+    change = np.flatnonzero(side[:-1] * side[1:] <= 0)
+    if len(change) == 0:
+        return None
+    k = int(change[0])
+    w = (d_ego - d_r[k]) / (d_r[k + 1] - d_r[k]) if d_r[k + 1] != d_r[k] else 0.0
+    return float(s_r[k] + w * (s_r[k + 1] - s_r[k]))
+
+
+class SafetyMechanism:
+    """Checks ego trajectories against RSS on predicted futures of observed agents."""
+
+    def __init__(self, predictor: Predictor, config: SafetyConfig = SafetyConfig()):
+        self.predictor = predictor
+        self.config = config
+        self.params: RssParams = rss_preset(config.rss_preset)
+
+    def check(self, traj: Trajectory, obs: Observation, ego_length_m: float,
+              ego_width_m: float) -> SafetyVerdict:
+        """Is following `traj` from now RSS-safe over the check horizon?"""
+        cfg = self.config
+        if not obs.agents:
+            return SafetyVerdict(True)
+        path = obs.road.route_path
+        preds = self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s)
+        taus = preds[0].t_s
+        taus = taus[taus <= traj.t_s[-1] + 1e-9]
+        ego = []
+        s_guess = obs.ego.s_m
+        for t in taus:
+            x, y, yaw, v = traj.sample(float(t))
+            s, d, heading = path.project_point(x, y, s_guess)
+            s_guess = s
+            rel = yaw - heading
+            ego.append(Body(s, d, v * math.cos(rel), v * math.sin(rel), ego_length_m,
+                            ego_width_m, 0.0))
+        # The ego is in its correct lane while within its own lane's half width.
+        half_lane = 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
+        best = SafetyVerdict(True)
+        for pred in preds:
+            verdict = self._check_agent(ego, taus, pred, path, obs.ego, half_lane)
+            if not verdict.safe:
+                return verdict
+            if verdict.margin_m < best.margin_m:
+                best = verdict
+        return best
+
+    def _check_agent(self, ego: list[Body], taus: np.ndarray, pred: Prediction, path: Polyline,
+                     ego_now: EgoState, half_lane_m: float) -> SafetyVerdict:
+        p = self.params
+        s0, d0, heading0 = path.project_point(float(pred.x_m[0]), float(pred.y_m[0]),
+                                              ego_now.s_m)
+        rel0 = math.remainder(float(pred.yaw_rad[0]) - heading0, 2.0 * math.pi)
+        crossing = math.radians(45.0) < abs(rel0) < math.radians(135.0)
+        zone_s = _crossing_zone(path, ego_now.d_m, pred, self.config.crossing_look_m
+                                ) if crossing else None
+        tightest = math.inf
+        for k, (t, e) in enumerate(zip(taus, ego)):
+            if crossing:
+                if zone_s is None:
+                    return SafetyVerdict(True, pred.agent_id)
+                # Distances along each one's path to entering and leaving the zone.
+                half_e = 0.5 * e.length_m + 0.5 * pred.width_m
+                half_o = 0.5 * pred.length_m + 0.5 * e.width_m
+                other_along = float(np.hypot(*(np.array([pred.x_m[k], pred.y_m[k]])
+                                               - [pred.x_m[0], pred.y_m[0]])))
+                zone_xy = path.position(zone_s, ego_now.d_m)
+                to_zone = float(np.hypot(zone_xy[0] - pred.x_m[0], zone_xy[1] - pred.y_m[0]))
+                o_dist = to_zone - other_along
+                v = check_crossing(zone_s - e.s_m - half_e, zone_s - e.s_m + half_e,
+                                   math.hypot(e.vs_mps, e.vd_mps), o_dist - half_o,
+                                   o_dist + half_o, float(pred.v_mps[k]), p)
+            else:
+                s, d, heading = path.project_point(float(pred.x_m[k]), float(pred.y_m[k]), s0)
+                rel = float(pred.yaw_rad[k]) - heading
+                other = Body(s, d, float(pred.v_mps[k]) * math.cos(rel),
+                             float(pred.v_mps[k]) * math.sin(rel), pred.length_m,
+                             pred.width_m, math.remainder(rel, 2.0 * math.pi))
+                v = check_pair(e, other, p, ego_in_correct_lane=abs(e.d_m) < half_lane_m)
+            if not v.safe:
+                return SafetyVerdict(False, pred.agent_id, v.rule, float(t), v.margin_m)
+            tightest = min(tightest, v.margin_m)
+        return SafetyVerdict(True, pred.agent_id, '', None, tightest)
+
+
+def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
+                    dt_s: float = 0.1) -> Trajectory:
+    """RSS proper response: brake at `decel_mps2` along the route and stop lateral motion
+    (the lateral offset settles smoothly within 1.5 s)."""
+    ego, path = obs.ego, obs.road.route_path
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    v0 = ego.v_mps
+    t_stop = v0 / decel_mps2 if decel_mps2 > 0 else math.inf
+    tc = np.minimum(tau, t_stop)
+    v = np.maximum(v0 - decel_mps2 * tau, 0.0)
+    s = ego.s_m + v0 * tc - 0.5 * decel_mps2 * tc ** 2
+    heading = float(path.heading(ego.s_m))
+    d_dot = v0 * math.sin(ego.yaw_rad - heading)
+    settle = 1.5
+    lat = quintic(ego.d_m, d_dot, 0.0, ego.d_m + 0.5 * d_dot * settle, 0.0, 0.0, settle)
+    tl = np.minimum(tau, settle)
+    d = evaluate(lat, tl)
+    d_rate = np.where(tau < settle, evaluate(lat, tl, 1), 0.0)
+    xy = path.position(s, d)
+    yaw = path.heading(s) + np.arctan2(d_rate, np.maximum(v, 0.5))
+    a = np.where(tau < t_stop, -decel_mps2, 0.0)
+    return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, a)
+
+
+@dataclass(frozen=True)
+class Execution:
+    """What happened while one decision ran."""
+
+    result: StepResult  # the last step
+    steps: int
+    risky: bool  # the primitive was refused or terminated by the mechanism
+    fully_executed: bool  # ran for its whole T_exec without termination
+    verdict: SafetyVerdict  # the verdict that terminated it (or the last safe one)
+    reason: str  # '' or why it was not executed (infeasible, RSS)
+
+
+def execute(sim: Simulator, obs: Observation, primitive: Primitive, t_exec_s: float,
+            mechanism: SafetyMechanism | None) -> Execution:
+    """Run `primitive` for t_exec_s under the mechanism (None: no safety mechanism)."""
+    spec = sim.scenario.ego
+    n_steps = max(1, int(round(t_exec_s / sim.scenario.dt_s)))
+    decel = mechanism.params.brake_min_mps2 if mechanism else spec.limits.fallback_decel_mps2
+    traj, risky, reason = primitive.trajectory(), False, ''
+    verdict = SafetyVerdict(True)
+    if primitive.infeasible is not None:
+        traj, risky, reason = proper_response(obs, decel), True, primitive.infeasible
+    elif mechanism is not None:
+        verdict = mechanism.check(traj, obs, spec.length_m, spec.width_m)
+        if not verdict.safe:
+            traj, risky, reason = proper_response(obs, decel), True, f'RSS {verdict.rule}'
+    res = None
+    for k in range(n_steps):
+        res = sim.step(traj)
+        obs = res.observation
+        if res.outcome is not Outcome.RUNNING:
+            break
+        if mechanism is not None and not risky and k + 1 < n_steps:
+            verdict = mechanism.check(traj, obs, spec.length_m, spec.width_m)
+            if not verdict.safe:
+                traj, risky, reason = proper_response(obs, decel), True, f'RSS {verdict.rule}'
+    return Execution(res, k + 1, risky, not risky and k + 1 == n_steps, verdict, reason)
