@@ -1,10 +1,14 @@
-"""`make bench`: simulator throughput and visibility latency, pinned to one core.
+"""`make bench`: simulator throughput, visibility latency, planning time and evaluation
+throughput, pinned to one core.
 
-    python -m padai.bench [--episodes N]
+    python -m padai.bench [--episodes N] [--eval-episodes M]
 
 Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
 visibility and observation for every step); the constant-speed planner that feeds it is timed
-apart. The crossroad is also run with four crossing agents (its `both` mode doubled).
+apart. The crossroad is also run with four crossing agents (its `both` mode doubled). Then every
+registered planner that needs no checkpoint is evaluated (`padai.evaluate`, one worker, M
+episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and episodes per
+minute, which on one core is the throughput of one `padai eval` worker.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ import time
 
 import numpy as np
 
-from padai.planners import ConstantSpeedPlanner
+from padai.evaluate import EvalConfig, evaluate
+from padai.planners import PLANNERS, ConstantSpeedPlanner, make_planner
 from padai.scenario import Scenario, load_scenario
 from padai.sim import Outcome, Simulator
 from padai.visibility import occluder_edges, visible_region
@@ -72,10 +77,33 @@ def bench_scenario(scenario: Scenario, modes: tuple[str, ...], episodes: int) ->
             'vis_p99_ms': float(np.percentile(vis, 99))}
 
 
+def bench_planners(episodes_per_mode: int) -> None:
+    """Print plan-call p50/p99 and evaluation episodes per minute per planner and scenario."""
+    head = (f'{"planner":<16} {"scenario":<15} {"episodes":>8} {"plan p50":>9} {"plan p99":>9} '
+            f'{"episodes/min":>12}')
+    print(f'\nplanners: {episodes_per_mode} episode(s) per mode, one worker')
+    print(head)
+    print('-' * len(head))
+    for name in PLANNERS:
+        try:
+            make_planner(name)
+        except ValueError as err:  # needs a checkpoint
+            print(f'{name:<16} skipped: {err}')
+            continue
+        for scenario in ('overtake', 't_intersection', 'crossroad'):
+            n = episodes_per_mode * len(load_scenario(scenario).modes)
+            r = evaluate(EvalConfig(scenario, name, episodes=n))
+            t = r['plan_time_ms']
+            print(f'{name:<16} {scenario:<15} {n:>8} {t["p50"]:>7.3f}ms {t["p99"]:>7.3f}ms '
+                  f'{r["episodes_per_min_per_worker"]:>12.0f}')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
+    parser.add_argument('--eval-episodes', type=int, default=2,
+                        help='episodes per mode for the planner timings')
     args = parser.parse_args(argv)
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -96,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["step_p50_ms"]:>7.3f}ms {r["step_p99_ms"]:>7.3f}ms {r["vis_p50_ms"]:>6.3f}ms '
               f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
     print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
+    bench_planners(args.eval_episodes)
     return 0
 
 

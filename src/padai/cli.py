@@ -1,4 +1,4 @@
-"""The `padai` command line: list scenarios, render a scene, simulate, run the demo table."""
+"""The `padai` command line: scenarios, render, simulate, demo, eval and report."""
 
 from __future__ import annotations
 
@@ -68,6 +68,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval(args: argparse.Namespace) -> int:
+    from padai.evaluate import EvalConfig, evaluate, format_summary, write_results
+
+    results = evaluate(EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes,
+                                  args.seed, args.workers))
+    print(format_summary(results))
+    if args.json is not None:
+        print(f'wrote {write_results(results, args.json)}')
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from padai.report import make_report
+
+    for path in make_report(args.results, args.out, figures=args.figures):
+        print(f'wrote {path}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='padai', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -95,6 +114,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=Path('out/demo'))
     p.add_argument('--planner', default='constant_speed')
     p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser('eval', help='closed-loop evaluation of a planner; metrics as JSON')
+    p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
+    p.add_argument('--planner', required=True)
+    p.add_argument('--checkpoint', default=None, help='learned weights, for planners that take '
+                   'them')
+    p.add_argument('--episodes', type=int, default=100, help='episodes, modes cycled evenly')
+    p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
+    p.add_argument('--workers', type=int, default=1, help='parallel processes')
+    p.add_argument('--json', type=Path, default=None, help='write the results here')
+    p.set_defaults(fn=cmd_eval)
+
+    p = sub.add_parser('report', help='paper-style table and episode figures from eval results')
+    p.add_argument('results', nargs='+', type=Path, help='JSON files written by padai eval')
+    p.add_argument('-o', '--out', type=Path, default=Path('out/report'))
+    p.add_argument('--figures', type=int, default=None, help='figures of the first N episodes '
+                   'of each file (default: the first episode of each outcome)')
+    p.set_defaults(fn=cmd_report)
     return parser
 
 
