@@ -25,11 +25,11 @@ import numpy as np
 from padai.evaluate import load_results
 from padai.geometry import box_corners_one
 from padai.planners import make_planner
+from padai.render import EGO, HIDDEN, SEEN, VISIBLE, draw_map, save
 from padai.rollout import run_episode
 from padai.scenario import load_scenario
 from padai.sim import EpisodeRecord, Simulator
 
-_EGO, _SEEN, _HIDDEN, _VIS = '#1f77b4', '#2ca02c', '#d62728', '#e0b000'
 METRICS = (('SR %', 'sr_pct'), ('CR %', 'cr_pct'), ('speed m/s', 'speed_mps'))
 
 
@@ -162,14 +162,7 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     scene_h = float(np.clip(10.0 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 2.0, 6.5))
     fig, (ax, ax_v) = plt.subplots(2, 1, figsize=(11, scene_h + 3.4), dpi=100,
                                    gridspec_kw={'height_ratios': [scene_h + 0.8, 2.6]})
-    drivable = sim.road.drivable
-    for geom in getattr(drivable, 'geoms', [drivable]):
-        ax.add_patch(MplPolygon(np.asarray(geom.exterior.coords), facecolor='#e6e6e6',
-                                edgecolor='none', zorder=0))
-    for lane in sim.road.lanes.values():
-        ax.plot(*lane.path.xy.T, color='#999999', lw=0.6, ls='--', zorder=1)
-    for b in sim.buildings:
-        ax.add_patch(MplPolygon(b, facecolor='#8c6d46', edgecolor='#5a4630', zorder=2))
+    draw_map(ax, sim, lane_width_pt=0.6)
     labelled: set[str] = set()
 
     def label(name: str) -> str | None:
@@ -181,12 +174,13 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     for n, k in enumerate(snaps):
         st = steps[k]
         last = k == len(steps) - 1
-        ax.add_patch(MplPolygon(st.visible_region, facecolor=_VIS, alpha=0.06, edgecolor=_VIS,
-                                lw=0.5, zorder=3, label=label('visible region')))
+        ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.06,
+                                edgecolor=VISIBLE, lw=0.5, zorder=3,
+                                label=label('visible region')))
         fade = 0.35 + 0.65 * n / max(1, len(snaps) - 1)
         e = st.ego
         ax.add_patch(MplPolygon(box_corners_one(e.x_m, e.y_m, e.yaw_rad, spec.length_m,
-                                                spec.width_m), facecolor=_EGO, alpha=fade,
+                                                spec.width_m), facecolor=EGO, alpha=fade,
                                 edgecolor='k', lw=1.2 if last else 0.5, zorder=6,
                                 label=label('ego')))
         ax.annotate(f'{st.t_s:.1f} s', (e.x_m, e.y_m), xytext=(0, -11),
@@ -194,17 +188,17 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
         for agent_id, a, seen in zip(st.agent_ids, st.agent_states, st.observed):
             corners = box_corners_one(a[0], a[1], a[2], a[4], a[5])
             if seen:
-                style = dict(facecolor=_SEEN, alpha=fade, edgecolor='k', lw=0.5,
+                style = dict(facecolor=SEEN, alpha=fade, edgecolor='k', lw=0.5,
                              label=label('observed agent'))
             else:
-                style = dict(facecolor='none', edgecolor=_HIDDEN, alpha=fade, ls='--', lw=1.0,
+                style = dict(facecolor='none', edgecolor=HIDDEN, alpha=fade, ls='--', lw=1.0,
                              label=label('hidden agent'))
             ax.add_patch(MplPolygon(corners, zorder=5, **style))
             if last:
                 ax.annotate(str(agent_id), (a[0], a[1]), ha='center', va='center',
                             fontsize=6, zorder=7)
     path = np.array([(st.ego.x_m, st.ego.y_m) for st in steps])
-    ax.plot(path[:, 0], path[:, 1], color=_EGO, lw=1.2, zorder=6)
+    ax.plot(path[:, 0], path[:, 1], color=EGO, lw=1.2, zorder=6)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.set_aspect('equal')
@@ -215,8 +209,8 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
 
     t = np.array([st.t_s for st in steps])
     v = np.array([st.ego.v_mps for st in steps])
-    ax_v.plot(t, v, color=_EGO, lw=1.5)
-    ax_v.plot(t[snaps], v[snaps], 'o', color=_EGO, ms=3)
+    ax_v.plot(t, v, color=EGO, lw=1.5)
+    ax_v.plot(t[snaps], v[snaps], 'o', color=EGO, ms=3)
     limit = max(sim.road.lanes[lane_id].speed_limit_mps for lane_id in spec.route)
     ax_v.axhline(limit, color='#999999', lw=0.8, ls=':', label='speed limit')
     ax_v.set_xlim(0.0, max(t[-1], sim.scenario.dt_s))
@@ -227,11 +221,7 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     ax_v.legend(loc='lower left', fontsize=7)
     ax_v.set_title(f'{record.outcome.name.lower()}: {record.reason}', fontsize=9)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save(fig, out)
 
 
 def make_report(files: list[Path], out_dir: Path, figures: int | None = None) -> list[Path]:
