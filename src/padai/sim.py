@@ -144,7 +144,12 @@ class Simulator:
         self.record: EpisodeRecord | None = None
 
     # -- episode -------------------------------------------------------------------------------
-    def reset(self, mode: str | None = None, seed: int = 0) -> Observation:
+    def reset(self, mode: str | None = None, seed: int = 0,
+              arrival_bias: float = 0.0) -> Observation:
+        """Start an episode; arrival_bias in [0, 1] draws hidden agents' arrival offsets
+        nearer the most dangerous one (a training curriculum, see `traffic.focused_offset`)."""
+        if not 0.0 <= arrival_bias <= 1.0:
+            raise ValueError(f'arrival_bias: expected a value in [0, 1], got {arrival_bias}')
         sc = self.scenario
         rng = np.random.default_rng(seed)
         if mode is None:
@@ -156,8 +161,8 @@ class Simulator:
         s0 = sample(rng, sc.ego.start_s_m)
         v0 = sample(rng, sc.ego.start_speed_mps)
         specs = list(sc.agents) + list(sc.modes[mode].agents)
-        self.traffic = Traffic([spawn_agent(i + 1, spec, self.road, s0, v0, sc.dt_s, rng)
-                                for i, spec in enumerate(specs)])
+        self.traffic = Traffic([spawn_agent(i + 1, spec, self.road, s0, v0, sc.dt_s, rng,
+                                            arrival_bias) for i, spec in enumerate(specs)])
         self.t = 0.0
         self.step_index = 0
         xy = self.road.route_path.position(s0)

@@ -19,6 +19,7 @@ from padai.scenario import AgentSpec, IdmSpec, sample
 
 _LOOKAHEAD_M = 100.0
 _LAT_ACCEL_MPS2 = 3.0  # drivers slow down for curves to keep lateral acceleration below this
+ARRIVAL_FOCUS_HALF_WIDTH_S = 0.25  # half width of the curriculum's arrival-offset focus [s]
 
 
 @dataclass
@@ -107,9 +108,35 @@ def route_crossing(a: Polyline, b: Polyline) -> tuple[float, float] | None:
     return float(s_a[k]), float(s_b[0])
 
 
+def focused_offset(u: float, offset_range_s: tuple[float, float], bias: float) -> float:
+    """Arrival offset [s] from one uniform draw u in [0, 1), by the inverse CDF of a mixture:
+    with weight 1 - bias uniform on the range, with weight bias uniform within
+    ARRIVAL_FOCUS_HALF_WIDTH_S of the most dangerous offset (0, clipped into the range).
+
+    One draw whatever the bias, so the draw sequence never changes; bias 0 is exactly the
+    uniform draw `scenario.sample` makes.
+    """
+    lo, hi = offset_range_s
+    if bias <= 0.0 or hi <= lo:
+        return float(lo + (hi - lo) * u)
+    c = min(max(0.0, lo), hi)
+    a = max(lo, c - ARRIVAL_FOCUS_HALF_WIDTH_S)
+    b = min(hi, c + ARRIVAL_FOCUS_HALF_WIDTH_S)
+    xs = np.array(sorted({lo, a, b, hi}))  # breakpoints of the piecewise-linear CDF
+    mid = 0.5 * (xs[:-1] + xs[1:])
+    density = (1.0 - bias) / (hi - lo) + np.where((mid >= a) & (mid <= b), bias / (b - a), 0.0)
+    cdf = np.concatenate([[0.0], np.cumsum(density * np.diff(xs))])
+    return float(np.interp(u * cdf[-1], cdf, xs))
+
+
 def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
-                ego_v0: float, dt_s: float, rng: np.random.Generator) -> Agent:
-    """Draw one agent's speed and start from its spec (one fixed sequence of draws)."""
+                ego_v0: float, dt_s: float, rng: np.random.Generator,
+                arrival_bias: float = 0.0) -> Agent:
+    """Draw one agent's speed and start from its spec (one fixed sequence of draws).
+
+    arrival_bias in [0, 1] concentrates a hidden agent's arrival offset near 0 (see
+    `focused_offset`), for a training curriculum; 0 is the scenario's own distribution.
+    """
     route = road.route(spec.route)
     v = sample(rng, spec.desired_speed_mps)
     crossing = route_crossing(route, road.route_path)
@@ -125,8 +152,8 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
             raise ValueError(f'agent {spec.name!r}: its route never crosses the ego route; '
                              f'give arrival.at_s_m')
         ego_s_at, _ = road.route_path.project(route.position(at_s)[None])
-        t_arrive = (float(ego_s_at[0]) - ego_s0) / max(ego_v0, 0.1) + sample(
-            rng, spec.arrival.offset_s)
+        t_arrive = (float(ego_s_at[0]) - ego_s0) / max(ego_v0, 0.1) + focused_offset(
+            rng.random(), spec.arrival.offset_s, arrival_bias)
         # Start where a driver alone on its route would be t_arrive before reaching at_s, or
         # enter at the route start later when the route is too short for that.
         ts, ss, vs = free_drive(route, v, spec.idm, at_s, dt_s)
