@@ -1,0 +1,202 @@
+"""The learning environment (paper Sec. III.D): a `gymnasium.Env` over the simulator.
+
+One step is one decision: the action (a normalised end condition in [-1, 1]^2, see
+`smp.EndConditions`) becomes a semantic motion primitive from the ego's current Frenet state,
+which runs for `t_exec_s` under the safety interaction mechanism (`safety.execute`). Rewards
+follow the paper: a collision (or leaving the road) is penalised, a risky step (terminated by
+the mechanism, or an infeasible primitive) earns nothing, a step that ran without termination
+earns its progress along the route, and reaching the goal earns a bonus; the named terms are in
+`info['reward_terms']` and sum to the reward. Goal, collision and off-road terminate; the
+scenario's timeout truncates (so PPO can bootstrap).
+
+    env = PadaiEnv(EnvConfig(scenario='t_intersection'))
+    obs, info = env.reset(seed=0)                  # or options={'mode': 'late'}
+    obs, reward, terminated, truncated, info = env.step(np.array([0.2, 0.0]))
+
+Everything random comes from the gymnasium seed: `reset(seed=)` seeds `self.np_random`, which
+draws the simulator's seed and the mode (uniformly over `EnvConfig.modes`) for each episode.
+The config is a frozen, picklable dataclass, so vectorised or distributed runners (RLlib) can
+build one environment per worker from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from padai.observation import ObservationConfig, PolylineType, observation_shapes, observe
+from padai.predictor import ConstantVelocityPredictor, Predictor
+from padai.safety import SafetyConfig, SafetyMechanism, execute
+from padai.scenario import load_scenario
+from padai.sim import Observation, Outcome, SimConfig, Simulator
+from padai.smp import EndConditions, SmpConfig, frenet_state, generate
+
+REWARD_TERMS = ('collision', 'offroad', 'progress', 'goal')
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward terms (paper Sec. III.D)."""
+
+    collision: float = -10.0
+    """Reward of a step that ends in a collision."""
+    offroad: float = -10.0
+    """Reward of a step that ends off the drivable area."""
+    progress_weight: float = 1.0
+    """Weight of the progress of a step that was not risky: route metres gained divided by
+    (route speed limit * t_exec_s), so 1 is a full step at the limit."""
+    goal: float = 10.0
+    """Bonus for reaching the goal."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the environment."""
+
+    scenario: str = 't_intersection'
+    """A shipped scenario's name or a scenario YAML path."""
+    modes: tuple[str, ...] = ()
+    """Modes drawn from (uniformly) at reset when none is given; empty: all of the scenario's."""
+    t_exec_s: float = 1.0
+    """How long each primitive runs before the next decision [s] (paper ablation: 0.1 to 2)."""
+    use_safety: bool = True
+    """Run primitives under the safety interaction mechanism (False: ablation, none)."""
+    safety: SafetyConfig = SafetyConfig()
+    """Mechanism settings, RSS preset included (`safety.rss_preset`)."""
+    reward: RewardConfig = RewardConfig()
+    """Reward terms."""
+    observation: ObservationConfig = ObservationConfig()
+    """Observation layout, representation (vector or grid) and ablation switches."""
+    smp: SmpConfig = SmpConfig()
+    """Motion primitive settings."""
+    sim: SimConfig = SimConfig()
+    """Simulator settings."""
+    curriculum_start_bias: float = 0.0
+    """Arrival bias of the first episode, in [0, 1] (see `Simulator.reset`)."""
+    curriculum_episodes: int = 0
+    """Episodes over which the bias falls linearly to 0 (per environment instance)."""
+
+    def __post_init__(self):
+        if not 0.0 <= self.curriculum_start_bias <= 1.0:
+            raise ValueError(f'curriculum_start_bias: expected a value in [0, 1], got '
+                             f'{self.curriculum_start_bias}')
+        if self.curriculum_episodes < 0:
+            raise ValueError(f'curriculum_episodes: expected >= 0, got '
+                             f'{self.curriculum_episodes}')
+        if not 0.0 < self.t_exec_s <= self.smp.horizon_s:
+            raise ValueError(f't_exec_s: expected a value in (0, {self.smp.horizon_s}] (the '
+                             f'primitive horizon), got {self.t_exec_s}')
+
+
+FLOAT_BOUND = 1e4  # float observations are clipped to +-this (never reached in practice)
+
+
+def _space(shape: tuple[int, ...], dtype: type) -> spaces.Box:
+    if dtype is np.bool_:
+        return spaces.Box(0, 1, shape, dtype=np.bool_)
+    if dtype is np.int64:
+        return spaces.Box(0, int(max(PolylineType)), shape, dtype=np.int64)
+    return spaces.Box(-FLOAT_BOUND, FLOAT_BOUND, shape, dtype=np.float32)
+
+
+class PadaiEnv(gym.Env):
+    """One scenario as a gymnasium environment (see the module docstring)."""
+
+    metadata = {'render_modes': []}
+
+    def __init__(self, config: EnvConfig = EnvConfig(), predictor: Predictor | None = None):
+        self.config = config
+        self.scenario = load_scenario(config.scenario)
+        self.modes = config.modes or self.scenario.mode_names
+        unknown = [m for m in self.modes if m not in self.scenario.modes]
+        if unknown:
+            raise ValueError(f'modes: unknown in {self.scenario.name}: {", ".join(unknown)}')
+        self.sim = Simulator(self.scenario, config.sim)
+        road = self.sim.road
+        self.speed_limit_mps = max(road.lanes[i].speed_limit_mps for i in road.ego_route)
+        self.end_conditions = EndConditions.of(self.scenario, self.speed_limit_mps)
+        self.mechanism = (SafetyMechanism(predictor or ConstantVelocityPredictor(),
+                                          config.safety) if config.use_safety else None)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {name: _space(shape, dtype)
+             for name, (shape, dtype) in observation_shapes(config.observation).items()})
+        self.episode_count = 0  # episodes started, for the curriculum
+        self._obs: Observation | None = None
+
+    def curriculum_bias(self) -> float:
+        """Arrival bias of the next episode: linear from the start value to 0."""
+        c = self.config
+        if c.curriculum_episodes == 0:
+            return 0.0
+        return c.curriculum_start_bias * max(0.0, 1.0 - self.episode_count / c.curriculum_episodes)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start an episode. options: 'mode' (else drawn), 'sim_seed' (replay one simulator
+        episode, e.g. one of `padai eval`), 'arrival_bias' (override the curriculum)."""
+        super().reset(seed=seed)
+        options = options or {}
+        # Always the same two draws, so the stream does not depend on the options.
+        sim_seed = int(self.np_random.integers(2 ** 31 - 1))
+        mode = self.modes[int(self.np_random.integers(len(self.modes)))]
+        mode = options.get('mode', mode)
+        sim_seed = int(options.get('sim_seed', sim_seed))
+        bias = float(options.get('arrival_bias', self.curriculum_bias()))
+        self.episode_count += 1
+        self._obs = self.sim.reset(mode, sim_seed, arrival_bias=bias)
+        return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias}
+
+    def step(self, action: np.ndarray
+             ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Run one primitive for t_exec_s; returns (observation, reward, terminated,
+        truncated, info) with info['reward_terms'] the named terms of the reward."""
+        if self._obs is None:
+            raise RuntimeError('call reset() before step()')
+        c, obs = self.config, self._obs
+        v_target, d_target = self.end_conditions.from_action(action)
+        path = obs.road.route_path
+        prim = generate(frenet_state(obs.ego, path), v_target, d_target, path, obs.t_s,
+                        self.scenario.ego.limits, c.smp)
+        s_before = obs.ego.s_m
+        ex = execute(self.sim, obs, prim, c.t_exec_s, self.mechanism)
+        res = ex.result
+        self._obs = res.observation
+        terms = dict.fromkeys(REWARD_TERMS, 0.0)
+        if res.outcome is Outcome.COLLISION:
+            terms['collision'] = c.reward.collision
+        elif res.outcome is Outcome.OFFROAD:
+            terms['offroad'] = c.reward.offroad
+        else:
+            if not ex.risky:
+                gained = self._obs.ego.s_m - s_before
+                terms['progress'] = (c.reward.progress_weight * gained
+                                     / (self.speed_limit_mps * c.t_exec_s))
+            if res.outcome is Outcome.SUCCESS:
+                terms['goal'] = c.reward.goal
+        reward = float(sum(terms.values()))
+        terminated = res.outcome in (Outcome.SUCCESS, Outcome.COLLISION, Outcome.OFFROAD)
+        truncated = res.outcome is Outcome.TIMEOUT
+        info = {'reward_terms': terms, 'outcome': res.outcome.name.lower(),
+                'reason': res.reason, 'risky': ex.risky, 'fully_executed': ex.fully_executed,
+                'refusal': ex.reason, 'rss_rule': ex.verdict.rule, 'v_target_mps': v_target,
+                'd_target_m': d_target, 'sim_steps': ex.steps, 't_s': self._obs.t_s}
+        return self._observe(), reward, terminated, truncated, info
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        n = self.config.observation.ego_history_steps + 1
+        history = [st.ego for st in self.sim.record.steps[-n:]]
+        out = observe(self._obs, history, self.config.observation)
+        for name, value in out.items():
+            if value.dtype == np.float32:
+                np.clip(value, -FLOAT_BOUND, FLOAT_BOUND, out=value)
+        return out
+
+
+def make_env(config: dict[str, Any] | None = None) -> PadaiEnv:
+    """An environment from a plain dict of EnvConfig fields (an RLlib-style env creator)."""
+    return PadaiEnv(EnvConfig(**(config or {})))
