@@ -87,6 +87,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from padai.train import run
+
+    return run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='padai', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -132,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--figures', type=int, default=None, help='figures of the first N episodes '
                    'of each file (default: the first episode of each outcome)')
     p.set_defaults(fn=cmd_report)
+
+    p = sub.add_parser('train', help='train the Pad-AI policy with PPO on one scenario')
+    from padai.train import add_arguments
+    add_arguments(p)
+    p.set_defaults(fn=cmd_train)
     return parser
 
 

@@ -1,0 +1,125 @@
+"""Training checkpoints: everything needed to resume training or to run the policy, stored so
+that `torch.load(path, weights_only=True)` reads it (tensors and plain Python containers only).
+
+Contents (format 1):
+- `format`: 1; `code_version`: `git describe` of the source tree, or the package version;
+- `model`, `optimizer`, `obs_norm`: state dicts of the actor-critic, its Adam optimizer and the
+  observation normaliser (empty when normalisation is off), `obs_norm_keys` (list of the
+  normalised observation keys);
+- `ppo_config`, `policy_config`: the two configs as plain dicts; `env`: the environment's
+  settings as plain data (whatever the trainer passed, e.g. scenario and ablation switches);
+- `obs_shapes` (key -> shape without batch), `action_dim`: what the model was built for;
+- `seed`, `global_step` (environment steps so far), `update` (PPO updates so far),
+  `torch_rng_state` (a uint8 tensor), `eval` (the last evaluation's scalars, may be empty).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import os
+import subprocess
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+import torch
+
+from padai.model import ActorCritic, build_actor_critic, ObsNormalizer, PolicyConfig
+
+FORMAT = 1
+
+
+def code_version() -> str:
+    """`git describe --always --dirty` of the tree this module lies in, else the package
+    version, else 'unknown'."""
+    try:
+        out = subprocess.run(['git', 'describe', '--always', '--dirty', '--tags'],
+                             cwd=Path(__file__).resolve().parent, capture_output=True,
+                             text=True, timeout=5)
+        if out.returncode == 0 and out.stdout.strip():
+            return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version('padai')
+    except PackageNotFoundError:
+        return 'unknown'
+
+
+def to_plain(value: Any) -> Any:
+    """Dataclasses, tuples, paths and enums -> dicts, lists, strings, so that the weights-only
+    unpickler takes them; other unknown objects become their repr."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, enum.Enum):
+        return value.name.lower()
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return repr(value)
+
+
+T = TypeVar('T')
+
+
+def from_plain(cls: type[T], data: dict) -> T:
+    """The inverse of `to_plain` for a dataclass: nested dataclass fields are rebuilt and lists
+    become tuples where the field is a tuple; unknown keys raise ValueError."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f'{cls.__name__}: unknown fields {unknown}')
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            value = from_plain(hint, value)
+        elif isinstance(value, list) and typing.get_origin(hint) is tuple:
+            value = tuple(value)
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+def save_checkpoint(path: Path, **contents: Any) -> Path:
+    """Write a checkpoint atomically (a temporary file, then a rename). `contents` are the
+    fields of the module docstring; `format` and `code_version` are added here."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ckpt = {'format': FORMAT, 'code_version': code_version(), **contents}
+    tmp = path.with_name(path.name + '.tmp')
+    torch.save(ckpt, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: Path) -> dict:
+    """Read a checkpoint with the weights-only unpickler (no code runs); check its format."""
+    ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
+    if not isinstance(ckpt, dict) or ckpt.get('format') != FORMAT:
+        raise ValueError(f'{path}: not a padai checkpoint of format {FORMAT}')
+    return ckpt
+
+
+def policy_config_of(ckpt: dict) -> PolicyConfig:
+    """The PolicyConfig a checkpoint was trained with."""
+    return PolicyConfig(**ckpt['policy_config'])
+
+
+def policy_from_checkpoint(ckpt: dict | Path) -> tuple[ActorCritic, ObsNormalizer]:
+    """The trained actor-critic (in eval mode) and its observation normaliser."""
+    if not isinstance(ckpt, dict):
+        ckpt = load_checkpoint(ckpt)
+    shapes = {k: tuple(v) for k, v in ckpt['obs_shapes'].items()}
+    agent = build_actor_critic(shapes, ckpt['action_dim'], policy_config_of(ckpt))
+    agent.load_state_dict(ckpt['model'])
+    normalizer = ObsNormalizer(shapes, keys=ckpt['obs_norm_keys'])
+    normalizer.load_state_dict(ckpt['obs_norm'])
+    return agent.eval(), normalizer.eval()

@@ -1,0 +1,103 @@
+"""Training scalars: a CSV file and TensorBoard event files, and the training-curve picture.
+
+Scalars are named as CleanRL's: `charts/*` (episode returns, rates, SPS), `losses/*` (PPO's
+losses and diagnostics) and `eval/*` (the deterministic policy on held-out seeds). The CSV is
+long format, one row per (step, tag), so that a tag missing in some updates needs no padding
+and a resumed run simply appends.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Mapping
+
+CSV_NAME = 'scalars.csv'
+CSV_COLUMNS = ('step', 'wall_s', 'tag', 'value')
+
+
+class ScalarLog:
+    """Writes scalars to `<out_dir>/scalars.csv` and, if `tensorboard`, to `<out_dir>/tb`."""
+
+    def __init__(self, out_dir: Path, tensorboard: bool = True):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.csv_path = out_dir / CSV_NAME
+        new = not self.csv_path.exists()
+        self._file = self.csv_path.open('a', newline='')
+        self._csv = csv.writer(self._file)
+        if new:
+            self._csv.writerow(CSV_COLUMNS)
+        self._t0 = time.monotonic()
+        self._tb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+            self._tb = SummaryWriter(str(out_dir / 'tb'))
+
+    def add(self, step: int, scalars: Mapping[str, float]) -> None:
+        """Record every finite scalar at environment step `step`."""
+        wall = time.monotonic() - self._t0
+        for tag, value in scalars.items():
+            value = float(value)
+            if not math.isfinite(value):
+                continue
+            self._csv.writerow((step, f'{wall:.3f}', tag, repr(value)))
+            if self._tb is not None:
+                self._tb.add_scalar(tag, value, step)
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_scalars(csv_path: Path) -> dict[str, tuple[list[int], list[float]]]:
+    """tag -> (steps, values) from a scalars CSV."""
+    series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
+    with Path(csv_path).open(newline='') as f:
+        for row in csv.DictReader(f):
+            steps, values = series[row['tag']]
+            steps.append(int(row['step']))
+            values.append(float(row['value']))
+    return dict(series)
+
+
+# Panels of the training-curve figure: (title, tags drawn in it).
+CURVE_PANELS = (
+    ('episode return', ('charts/episodic_return', 'eval/return')),
+    ('success / collision rate', ('charts/success_rate', 'charts/collision_rate',
+                                  'eval/success_rate', 'eval/collision_rate')),
+    ('risky-step rate', ('charts/risky_step_rate',)),
+    ('losses', ('losses/value_loss', 'losses/policy_loss', 'losses/entropy')),
+)
+
+
+def plot_training_curve(csv_path: Path, png_path: Path) -> Path:
+    """Draw the training curves of a scalars CSV into a PNG (one panel per CURVE_PANELS)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    series = read_scalars(csv_path)
+    fig, axes = plt.subplots(len(CURVE_PANELS), 1, figsize=(7, 2.4 * len(CURVE_PANELS)),
+                             sharex=True)
+    for ax, (title, tags) in zip(axes, CURVE_PANELS):
+        for tag in tags:
+            if tag in series:
+                steps, values = series[tag]
+                style = 'o-' if tag.startswith('eval/') else '-'
+                ax.plot(steps, values, style, ms=3, lw=1.2, label=tag)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7, loc='best')
+    axes[-1].set_xlabel('environment steps')
+    fig.tight_layout()
+    png_path = Path(png_path)
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+    return png_path
