@@ -10,7 +10,8 @@ Contents (format 1):
   settings as plain data (whatever the trainer passed, e.g. scenario and ablation switches);
 - `obs_shapes` (key -> shape without batch), `action_dim`: what the model was built for;
 - `seed`, `global_step` (environment steps so far), `update` (PPO updates so far),
-  `torch_rng_state` (a uint8 tensor), `eval` (the last evaluation's scalars, may be empty).
+  `torch_rng_state` (a uint8 tensor), `eval` (the last evaluation's scalars, may be empty),
+  `best_eval` ([success rate, return] of the best evaluation so far, or None).
 """
 
 from __future__ import annotations

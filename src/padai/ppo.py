@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import random
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -34,7 +34,7 @@ from torch import nn
 
 from padai.checkpoint import load_checkpoint, save_checkpoint, to_plain
 from padai.model import ActorCritic, build_actor_critic, ObsNormalizer, PolicyConfig
-from padai.train_log import plot_training_curve, ScalarLog
+from padai.train_log import EpisodeStats, outcome_name, plot_training_curve, ScalarLog
 
 Obs = dict[str, torch.Tensor]
 
@@ -45,7 +45,8 @@ class PPOConfig:
     with episodes of tens of decisions)."""
 
     total_steps: int = 1_000_000
-    """Environment steps (decisions) to train for, summed over the parallel environments."""
+    """Environment steps (decisions) to train for, summed over the parallel environments;
+    rounded down to whole batches."""
     num_envs: int = 8
     """Parallel environments."""
     num_steps: int = 128
@@ -117,6 +118,8 @@ class PPOConfig:
         if self.batch_size % self.num_minibatches:
             raise ValueError(f'num_minibatches ({self.num_minibatches}) must divide the batch '
                              f'size num_envs * num_steps ({self.batch_size})')
+        if self.eval_episodes < 1:
+            raise ValueError(f'eval_episodes: expected at least 1, got {self.eval_episodes}')
         if self.total_steps < self.batch_size:
             raise ValueError(f'total_steps ({self.total_steps}) is less than one batch '
                              f'({self.batch_size})')
@@ -152,11 +155,6 @@ def obs_to_torch(obs: Mapping[str, np.ndarray], device: str | torch.device = 'cp
 def stack_obs(items: list[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """A list of single observations -> one batched observation."""
     return {k: np.stack([o[k] for o in items]) for k in items[0]}
-
-
-def outcome_name(value: Any) -> str:
-    """An info's `outcome` (string, or enum with a name) as a lower-case name."""
-    return value.name.lower() if hasattr(value, 'name') else str(value).lower()
 
 
 # --- rollout storage and GAE ------------------------------------------------------------------
@@ -201,50 +199,10 @@ def compute_gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor
     return advantages, advantages + values
 
 
-@dataclass
-class EpisodeStats:
-    """Running returns of the current episodes and what the finished ones ended with."""
-
-    num_envs: int
-    returns: np.ndarray = field(init=False)
-    lengths: np.ndarray = field(init=False)
-    finished: list[tuple[float, int, str]] = field(default_factory=list)
-    steps: int = 0
-    risky_steps: int = 0
-    reward_sum: float = 0.0
-
-    def __post_init__(self):
-        self.returns = np.zeros(self.num_envs)
-        self.lengths = np.zeros(self.num_envs, dtype=np.int64)
-
-    def scalars(self) -> dict[str, float]:
-        """charts/* of what was recorded since the last call, then forget it."""
-        out = {'charts/reward': self.reward_sum / max(self.steps, 1),
-               'charts/risky_step_rate': self.risky_steps / max(self.steps, 1)}
-        if self.finished:
-            ret, length, outcome = zip(*self.finished)
-            out.update({'charts/episodic_return': float(np.mean(ret)),
-                        'charts/episodic_length': float(np.mean(length)),
-                        'charts/episodes': float(len(ret))})
-            for name in ('success', 'collision', 'timeout', 'offroad'):
-                out[f'charts/{name}_rate'] = sum(o == name for o in outcome) / len(outcome)
-        self.finished, self.steps, self.risky_steps, self.reward_sum = [], 0, 0, 0.0
-        return out
-
-
-def _step_info(infos: dict, key: str, i: int, done: bool) -> Any:
-    """Env i's `key` from its own step: in final_info when that step ended the episode."""
-    source = infos.get('final_info', {}) if done else infos
-    mask = source.get(f'_{key}')
-    if key not in source or (mask is not None and not mask[i]):
-        return None
-    return source[key][i]
-
-
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, agent: ActorCritic, normalizer: ObsNormalizer,
-                    buf: RolloutBuffer, next_obs: Obs, stats: EpisodeStats, gamma: float,
-                    update_norm: bool, device: str | torch.device) -> Obs:
+                    buf: RolloutBuffer, next_obs: Obs, stats: EpisodeStats, update_norm: bool,
+                    device: str | torch.device) -> Obs:
     """Fill `buf` with num_steps steps of every env from `next_obs` (normalised); returns the
     (normalised) observation that follows the last step."""
     for step in range(buf.rewards.shape[0]):
@@ -268,18 +226,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, agent: ActorCritic, normalizer: 
             buf.final_values[step, torch.as_tensor(cut)] = agent.value(
                 normalizer(obs_to_torch(final, device)))
 
-        stats.returns += reward
-        stats.lengths += 1
-        stats.steps += len(reward)
-        stats.reward_sum += float(np.sum(reward))
-        for i in range(len(reward)):
-            stats.risky_steps += bool(_step_info(infos, 'risky', i, bool(done[i])))
-            if done[i]:
-                outcome = _step_info(infos, 'outcome', i, True)
-                name = outcome_name(outcome) if outcome is not None else (
-                    'timeout' if truncated[i] else 'terminated')
-                stats.finished.append((float(stats.returns[i]), int(stats.lengths[i]), name))
-                stats.returns[i], stats.lengths[i] = 0.0, 0
+        stats.record(reward, terminated, truncated, infos)
 
         raw_t = obs_to_torch(raw, device)
         if update_norm:
@@ -387,6 +334,20 @@ def _crossed(every: int, step: int, batch: int) -> bool:
     return every > 0 and step // every > (step - batch) // every
 
 
+def _check_resumable(ckpt: dict, path: Path, obs_shapes: dict, policy_cfg: PolicyConfig,
+                     norm_keys: list[str]) -> None:
+    """A checkpoint can be resumed only into the same model, observation and normalisation."""
+    if {k: tuple(v) for k, v in ckpt['obs_shapes'].items()} != obs_shapes:
+        raise ValueError(f'{path}: trained on observation shapes {ckpt["obs_shapes"]}, the '
+                         f'environment gives {obs_shapes}')
+    if ckpt['policy_config'] != to_plain(asdict(policy_cfg)):
+        raise ValueError(f'{path}: trained with {ckpt["policy_config"]}, asked to resume with '
+                         f'{to_plain(asdict(policy_cfg))}')
+    if list(ckpt['obs_norm_keys']) != norm_keys:
+        raise ValueError(f'{path}: observation normalisation of {ckpt["obs_norm_keys"]}, asked '
+                         f'to resume with {norm_keys}')
+
+
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -403,7 +364,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
     `resume`: a checkpoint to continue from (weights, optimizer, normaliser, step and torch RNG;
     the environments start fresh episodes, so a resumed run is not bit-identical to an
     uninterrupted one). `env_meta`: environment settings stored in checkpoints. `progress`:
-    called after every update with (global_step, scalars).
+    called after every update with (global_step, scalars), eval/* included after an
+    evaluation.
     """
     out_dir = Path(out_dir)
     _seed_everything(cfg.seed)
@@ -413,6 +375,7 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
 
     envs = make_vector_env(make_env, cfg.num_envs, cfg.async_envs)
     eval_env = make_env()
+    log: ScalarLog | None = None
     try:
         obs_space = envs.single_observation_space
         obs_shapes = {k: tuple(s.shape) for k, s in obs_space.spaces.items()}
@@ -425,15 +388,16 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
         global_step, update, best_eval, last_eval = 0, 0, None, {}
         if resume is not None:
             ckpt = load_checkpoint(resume)
-            if {k: tuple(v) for k, v in ckpt['obs_shapes'].items()} != obs_shapes:
-                raise ValueError(f'{resume}: trained on observation shapes {ckpt["obs_shapes"]}'
-                                 f', the environment gives {obs_shapes}')
+            _check_resumable(ckpt, resume, obs_shapes, policy_cfg, list(normalizer.stats))
             agent.load_state_dict(ckpt['model'])
             optimizer.load_state_dict(ckpt['optimizer'])
             normalizer.load_state_dict(ckpt['obs_norm'])
             global_step, update = ckpt['global_step'], ckpt['update']
             torch.set_rng_state(ckpt['torch_rng_state'])
-            last_eval = dict(ckpt.get('eval', {}))
+            last_eval = dict(ckpt['eval'])
+            best_eval = None if ckpt['best_eval'] is None else tuple(ckpt['best_eval'])
+
+        log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
 
         def checkpoint(path: Path) -> Path:
             return save_checkpoint(
@@ -442,24 +406,21 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
                 ppo_config=to_plain(asdict(cfg)), policy_config=to_plain(asdict(policy_cfg)),
                 env=to_plain(dict(env_meta or {})), obs_shapes=to_plain(obs_shapes),
                 action_dim=action_dim, seed=cfg.seed, global_step=global_step, update=update,
-                torch_rng_state=torch.get_rng_state(), eval=dict(last_eval))
+                torch_rng_state=torch.get_rng_state(), eval=dict(last_eval),
+                best_eval=None if best_eval is None else list(best_eval))
 
-        def run_eval() -> None:
+        def run_eval() -> dict[str, float]:
             nonlocal best_eval, last_eval
             agent.eval()
             last_eval = evaluate_policy(agent, normalizer, eval_env, [
                 cfg.eval_seed + k for k in range(cfg.eval_episodes)], device)
             agent.train()
-            log.add(global_step, last_eval)
             key = (last_eval['eval/success_rate'], last_eval['eval/return'])
             if best_eval is None or key > best_eval:
                 best_eval = key
                 checkpoint(out_dir / 'best.pt')
-            print(f'step {global_step}: eval return {last_eval["eval/return"]:.3f}, success '
-                  f'{last_eval["eval/success_rate"]:.0%}, collision '
-                  f'{last_eval["eval/collision_rate"]:.0%}', flush=True)
+            return last_eval
 
-        log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
         raw, _ = envs.reset(seed=env_seeds(cfg.seed, global_step, cfg.num_envs))
         raw_t = obs_to_torch(raw, device)
         if cfg.norm_obs:
@@ -475,7 +436,7 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
                                       else 1.0)
             optimizer.param_groups[0]['lr'] = lr
 
-            next_obs = collect_rollout(envs, agent, normalizer, buf, next_obs, stats, cfg.gamma,
+            next_obs = collect_rollout(envs, agent, normalizer, buf, next_obs, stats,
                                        cfg.norm_obs, device)
             with torch.no_grad():
                 next_value = agent.value(next_obs)
@@ -489,17 +450,16 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             sps = (global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
             scalars.update(stats.scalars())
             scalars.update({'charts/learning_rate': lr, 'charts/SPS': sps})
-            log.add(global_step, scalars)
-            if progress is not None:
-                progress(global_step, scalars)
-
             at_end = global_step + cfg.batch_size > cfg.total_steps
             if _crossed(cfg.eval_every, global_step, cfg.batch_size) or at_end:
-                run_eval()
+                scalars.update(run_eval())
                 if cfg.checkpoint_every == 0:
                     checkpoint(out_dir / 'checkpoints' / f'step_{global_step:09d}.pt')
             if _crossed(cfg.checkpoint_every, global_step, cfg.batch_size):
                 checkpoint(out_dir / 'checkpoints' / f'step_{global_step:09d}.pt')
+            log.add(global_step, scalars)
+            if progress is not None:
+                progress(global_step, scalars)
 
         last = checkpoint(out_dir / 'last.pt')
         log.close()
@@ -508,6 +468,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
         return TrainResult(global_step, last, best if best.exists() else None, log.csv_path,
                            png, last_eval)
     finally:
+        if log is not None:
+            log.close()
         envs.close()
         eval_env.close()
         torch.use_deterministic_algorithms(was_deterministic)

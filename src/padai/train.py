@@ -100,14 +100,19 @@ def run(args: argparse.Namespace) -> int:
         from padai.env import PadaiEnv
     except ImportError as err:
         raise ConfigError(f'the learning environment padai.env is not available ({err})')
-    from padai.checkpoint import to_plain
+    from padai.checkpoint import load_checkpoint, policy_config_of, to_plain
     from padai.evaluate import Progress
     from padai.model import PolicyConfig
     from padai.ppo import train
 
     env_cfg = env_config(args)
     cfg = ppo_config(args)
-    policy_cfg = PolicyConfig() if args.width is None else PolicyConfig(width=args.width)
+    if args.width is not None:
+        policy_cfg = PolicyConfig(width=args.width)
+    elif args.resume is not None:  # the checkpoint's model
+        policy_cfg = policy_config_of(load_checkpoint(args.resume))
+    else:
+        policy_cfg = PolicyConfig()
     PadaiEnv(env_cfg).close()  # fail here, in this process, on a bad scenario or mode
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -119,6 +124,11 @@ def run(args: argparse.Namespace) -> int:
     bar = Progress(cfg.total_steps, f'train {args.scenario}')
 
     def progress(step: int, scalars: dict[str, float]) -> None:
+        if 'eval/return' in scalars:
+            bar.close()
+            print(f'step {step}: eval return {scalars["eval/return"]:.3f}, success '
+                  f'{scalars["eval/success_rate"]:.0%}, collision '
+                  f'{scalars["eval/collision_rate"]:.0%}', flush=True)
         ret = scalars.get('charts/episodic_return')
         bar.label = (f'train {args.scenario} {scalars["charts/SPS"]:.0f} SPS'
                      + ('' if ret is None else f' return {ret:.2f}'))

@@ -1,4 +1,5 @@
-"""Training scalars: a CSV file and TensorBoard event files, and the training-curve picture.
+"""Training scalars: episode bookkeeping, a CSV file and TensorBoard event files, and the
+training-curve picture.
 
 Scalars are named as CleanRL's: `charts/*` (episode returns, rates, SPS), `losses/*` (PPO's
 losses and diagnostics) and `eval/*` (the deterministic policy on held-out seeds). The CSV is
@@ -12,11 +13,79 @@ import csv
 import math
 import time
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
+
+import numpy as np
 
 CSV_NAME = 'scalars.csv'
 CSV_COLUMNS = ('step', 'wall_s', 'tag', 'value')
+
+
+def outcome_name(value: Any) -> str:
+    """An info's `outcome` (string, or enum with a name) as a lower-case name."""
+    return value.name.lower() if hasattr(value, 'name') else str(value).lower()
+
+
+def step_info(infos: dict, key: str, i: int, done: bool) -> Any:
+    """Env i's `key` from a vector env's step infos, None if it has none. With same-step
+    autoreset the step that ended an episode keeps its info in `final_info` (the top level
+    then holds the reset's)."""
+    source = infos.get('final_info', {}) if done else infos
+    mask = source.get(f'_{key}')
+    if key not in source or (mask is not None and not mask[i]):
+        return None
+    return source[key][i]
+
+
+@dataclass
+class EpisodeStats:
+    """Returns of the running episodes, how the finished ones ended, and the risky steps, from
+    the infos' `outcome` (at an episode's end) and `risky` (every step) as PadaiEnv gives them."""
+
+    num_envs: int
+    returns: np.ndarray = field(init=False)
+    lengths: np.ndarray = field(init=False)
+    finished: list[tuple[float, int, str]] = field(default_factory=list)
+    steps: int = 0
+    risky_steps: int = 0
+    reward_sum: float = 0.0
+
+    def __post_init__(self):
+        self.returns = np.zeros(self.num_envs)
+        self.lengths = np.zeros(self.num_envs, dtype=np.int64)
+
+    def record(self, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+               infos: dict) -> None:
+        """Fold in one vector-env step ([N] arrays and its infos)."""
+        done = terminated | truncated
+        self.returns += reward
+        self.lengths += 1
+        self.steps += len(reward)
+        self.reward_sum += float(np.sum(reward))
+        for i in range(len(reward)):
+            self.risky_steps += bool(step_info(infos, 'risky', i, bool(done[i])))
+            if done[i]:
+                outcome = step_info(infos, 'outcome', i, True)
+                name = outcome_name(outcome) if outcome is not None else (
+                    'timeout' if truncated[i] else 'terminated')
+                self.finished.append((float(self.returns[i]), int(self.lengths[i]), name))
+                self.returns[i], self.lengths[i] = 0.0, 0
+
+    def scalars(self) -> dict[str, float]:
+        """charts/* of what was recorded since the last call, then forget it."""
+        out = {'charts/reward': self.reward_sum / max(self.steps, 1),
+               'charts/risky_step_rate': self.risky_steps / max(self.steps, 1)}
+        if self.finished:
+            ret, length, outcome = zip(*self.finished)
+            out.update({'charts/episodic_return': float(np.mean(ret)),
+                        'charts/episodic_length': float(np.mean(length)),
+                        'charts/episodes': float(len(ret))})
+            for name in ('success', 'collision', 'timeout', 'offroad'):
+                out[f'charts/{name}_rate'] = sum(o == name for o in outcome) / len(outcome)
+        self.finished, self.steps, self.risky_steps, self.reward_sum = [], 0, 0, 0.0
+        return out
 
 
 class ScalarLog:
@@ -49,9 +118,11 @@ class ScalarLog:
         self._file.flush()
 
     def close(self) -> None:
+        """Flush and close both outputs (again: nothing)."""
         self._file.close()
         if self._tb is not None:
             self._tb.close()
+            self._tb = None
 
 
 def read_scalars(csv_path: Path) -> dict[str, tuple[list[int], list[float]]]:

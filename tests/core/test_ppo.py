@@ -9,9 +9,9 @@ import torch
 
 from padai.checkpoint import load_checkpoint, policy_from_checkpoint
 from padai.model import ActOutput, ObsNormalizer, PolicyConfig
-from padai.ppo import (collect_rollout, compute_gae, EpisodeStats, make_vector_env, obs_to_torch,
-                       PPOConfig, RolloutBuffer, train)
-from padai.train_log import read_scalars
+from padai.ppo import (collect_rollout, compute_gae, make_vector_env, obs_to_torch, PPOConfig,
+                       RolloutBuffer, train)
+from padai.train_log import EpisodeStats, read_scalars
 from rl_toys import ChainEnv, make_fake_drive
 
 GAMMA = 0.9
@@ -98,7 +98,7 @@ def test_rollout_with_the_exact_value_has_zero_advantage(length, time_limit):
     norm = ObsNormalizer({k: v.shape[1:] for k, v in obs.items()}, keys=())
     buf = RolloutBuffer(obs, 12, 2, 2, 'cpu')
     stats = EpisodeStats(2)
-    nxt = collect_rollout(envs, agent, norm, buf, obs, stats, GAMMA, False, 'cpu')
+    nxt = collect_rollout(envs, agent, norm, buf, obs, stats, False, 'cpu')
     envs.close()
     adv, ret = compute_gae(buf.rewards, buf.values, buf.dones, buf.final_values,
                            agent.value(nxt), GAMMA, 0.95)
@@ -186,6 +186,13 @@ def test_outputs_checkpoint_and_resume(tmp_path):
     assert later['update'] == 8
     step = next(iter(later['optimizer']['state'].values()))['step']
     assert float(step) == 2 * 2 * 8  # Adam steps continued from the checkpoint's
+
+    with pytest.raises(ValueError, match='asked to resume with'):
+        train(small_config(total_steps=1024), partial(make_fake_drive, 6, 4), tmp_path / 'bad',
+              PolicyConfig(width=32), resume=res.last_checkpoint)
+    with pytest.raises(ValueError, match='observation shapes'):
+        train(small_config(total_steps=1024), partial(make_fake_drive, 7, 4), tmp_path / 'bad',
+              SMALL_POLICY, resume=res.last_checkpoint)
 
 
 def test_config_checks():

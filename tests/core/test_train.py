@@ -62,7 +62,8 @@ def test_short_training_on_padai_env(tmp_path, capsys):
                      '--width', '16', '--t-exec', '2.0']) == 0
     finally:
         torch.set_num_threads(threads)
-    assert 'trained 64 steps' in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert 'step 64: eval return' in out_text and 'trained 64 steps' in out_text
     for name in ('last.pt', 'best.pt', 'scalars.csv', 'training_curve.png', 'config.json'):
         assert (out / name).exists(), name
     ckpt = load_checkpoint(out / 'last.pt')
