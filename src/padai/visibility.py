@@ -1,7 +1,8 @@
 """Visibility: the region a sensor sees past buildings and vehicles, by angular ray casting.
 
 Rays are cast only at the angles where the boundary can change: towards every occluder vertex
-(and just either side of it), where occluder edges cross the range circle, and at a uniform
+(and just either side of it), where occluder edges cross the range circle or each other
+(overlapping occluders), and at a uniform
 spacing fine enough that the range arc is approximated to `arc_tolerance_m`. Between two
 consecutive such angles the nearest obstacle is one edge (or the range circle), so the polygon
 through the hit points is the exact visible region up to that arc tolerance.
@@ -75,6 +76,19 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
             p = a[hit] + u[hit, None] * e[hit]
             ang = np.arctan2(p[:, 1], p[:, 0])
             angles += [ang - _EPS_RAD, ang, ang + _EPS_RAD]
+        # Where two edges cross (overlapping occluders): the nearest edge changes there too.
+        if len(a) > 1:
+            cross_e = e[:, None, 0] * e[None, :, 1] - e[:, None, 1] * e[None, :, 0]  # [M, M]
+            da = a[None, :, :] - a[:, None, :]  # [M, M, 2]: a_j - a_i
+            with np.errstate(divide='ignore', invalid='ignore'):
+                u = (da[..., 0] * e[None, :, 1] - da[..., 1] * e[None, :, 0]) / cross_e
+                w = (da[..., 0] * e[:, None, 1] - da[..., 1] * e[:, None, 0]) / cross_e
+            hit = (np.abs(cross_e) > 1e-12) & (u > 0.0) & (u < 1.0) & (w > 0.0) & (w < 1.0)
+            if hit.any():
+                i, _ = np.nonzero(hit)
+                p = a[i] + u[hit][:, None] * e[i]
+                ang = np.arctan2(p[:, 1], p[:, 0])
+                angles += [ang - _EPS_RAD, ang, ang + _EPS_RAD]
     theta = np.sort(np.concatenate(angles))
     d = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # [K, 2] ray directions
 
