@@ -2,9 +2,10 @@
 
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
+from padai.planners.emp import EmPlanner
 from padai.planners.rsa import RsaPlanner
 
-PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'rsa': RsaPlanner}
+PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'rsa': RsaPlanner}
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:
