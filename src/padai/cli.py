@@ -93,6 +93,35 @@ def cmd_train(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def cmd_collect_prediction_data(args: argparse.Namespace) -> int:
+    from padai.prediction_data import (CollectionConfig, collect_dataset, parse_seeds,
+                                       PredictionDataConfig)
+    from padai.predictor_training import command_line
+
+    cfg = CollectionConfig(tuple(args.scenarios.split(',')), tuple(args.planners.split(',')),
+                           parse_seeds(args.train_seeds), parse_seeds(args.heldout_seeds),
+                           PredictionDataConfig(step_stride=args.stride))
+    meta = collect_dataset(args.out, cfg, command_line())
+    for split, info in meta['splits'].items():
+        print(f'{split}: {info["samples"]} samples from seeds {args.__dict__[split + "_seeds"]} '
+              f'({info["wall_s"]} s)')
+    print(f'wrote {args.out}')
+    return 0
+
+
+def cmd_train_predictor(args: argparse.Namespace) -> int:
+    import torch
+
+    from padai.predictor_training import command_line, run_training, TrainConfig
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    run_training(args.data, args.out, TrainConfig(epochs=args.epochs, seed=args.seed,
+                                                  max_samples=args.max_samples),
+                 init=args.init, command=command_line(), timing_episodes=args.timing_episodes)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='padai', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -143,6 +172,31 @@ def build_parser() -> argparse.ArgumentParser:
     from padai.train import add_arguments
     add_arguments(p)
     p.set_defaults(fn=cmd_train)
+
+    p = sub.add_parser('collect-prediction-data', help='auto-labelled agent histories and '
+                       'futures for the learned predictor (train and held-out splits)')
+    p.add_argument('--out', type=Path, required=True, help='directory for the split files')
+    p.add_argument('--train-seeds', default='0:60', help="seeds, e.g. '0:60' or '1,2,5'")
+    p.add_argument('--heldout-seeds', default='10000:10020', help='seeds never trained on')
+    p.add_argument('--scenarios', default='overtake,t_intersection,crossroad')
+    p.add_argument('--planners', default='constant_speed,rsa', help='ego planners, each runs '
+                   'every episode')
+    p.add_argument('--stride', type=int, default=3, help='take samples every N steps')
+    p.set_defaults(fn=cmd_collect_prediction_data)
+
+    p = sub.add_parser('train-predictor', help='train the learned short-term predictor; '
+                       'ADE/FDE on the held-out split beside constant velocity')
+    p.add_argument('--data', type=Path, required=True, help='written by '
+                   'collect-prediction-data')
+    p.add_argument('--out', type=Path, default=Path('models/predictor.pt'))
+    p.add_argument('--epochs', type=int, default=12)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--init', type=Path, default=None, help='fine-tune this checkpoint')
+    p.add_argument('--max-samples', type=int, default=0, help='train on the first N only')
+    p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
+    p.add_argument('--timing-episodes', type=int, default=1, help='episodes a mode to time '
+                   'predict calls on (0: skip)')
+    p.set_defaults(fn=cmd_train_predictor)
     return parser
 
 

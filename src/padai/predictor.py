@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from padai.sim import ObservedAgent
+from padai.sim import Observation, ObservedAgent
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,11 @@ class Predictor(Protocol):
     name: str
 
     def predict(self, agents: tuple[ObservedAgent, ...], now_s: float, horizon_s: float,
-                dt_s: float) -> list[Prediction]:
-        """Predictions for the agents, sampled at now_s + k dt_s for k = 0..horizon_s/dt_s."""
+                dt_s: float, observation: Observation | None = None) -> list[Prediction]:
+        """Predictions for the agents, sampled at now_s + k dt_s for k = 0..horizon_s/dt_s.
+
+        `observation`, when the caller has it, is the observation the agents come from: its
+        map and ego state are context a predictor may use (the learned one does)."""
 
 
 class ConstantVelocityPredictor:
@@ -45,7 +48,7 @@ class ConstantVelocityPredictor:
     name = 'constant_velocity'
 
     def predict(self, agents: tuple[ObservedAgent, ...], now_s: float, horizon_s: float,
-                dt_s: float) -> list[Prediction]:
+                dt_s: float, observation: Observation | None = None) -> list[Prediction]:
         tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)  # [T]
         out = []
         for a in agents:

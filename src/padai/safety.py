@@ -80,7 +80,8 @@ class SafetyMechanism:
         if not obs.agents:
             return SafetyVerdict(True)
         path = obs.road.route_path
-        preds = self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s)
+        preds = self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
+                                       observation=obs)
         taus = preds[0].t_s
         taus = taus[taus <= traj.t_s[-1] + 1e-9]
         ego = []
