@@ -21,6 +21,7 @@ build one environment per worker from it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,10 +31,11 @@ from gymnasium import spaces
 
 from padai.observation import ObservationConfig, PolylineType, observation_shapes, observe
 from padai.predictor import ConstantVelocityPredictor, Predictor
+from padai.road import RoadMap
 from padai.safety import SafetyConfig, SafetyMechanism, execute
 from padai.scenario import load_scenario
-from padai.sim import Observation, Outcome, SimConfig, Simulator
-from padai.smp import EndConditions, SmpConfig, frenet_state, generate
+from padai.sim import EgoState, Observation, Outcome, SimConfig, Simulator
+from padai.smp import EndConditions, Primitive, SmpConfig, frenet_state, generate
 
 REWARD_TERMS = ('collision', 'offroad', 'progress', 'goal')
 
@@ -95,6 +97,37 @@ class EnvConfig:
 FLOAT_BOUND = 1e4  # float observations are clipped to +-this (never reached in practice)
 
 
+def policy_observation(obs: Observation, ego_history: Sequence[EgoState],
+                       cfg: ObservationConfig) -> dict[str, np.ndarray]:
+    """The policy's input: `observe` with float features clipped to +-FLOAT_BOUND. One function
+    for PadaiEnv and the Pad-AI planner, so that deployment sees what training saw.
+
+    ego_history: the ego's states at the simulation step, oldest first, ending at `obs.ego`
+    (at least the last `cfg.ego_history_steps + 1` of them).
+    """
+    out = observe(obs, ego_history, cfg)
+    for value in out.values():
+        if value.dtype == np.float32:
+            np.clip(value, -FLOAT_BOUND, FLOAT_BOUND, out=value)
+    return out
+
+
+def route_speed_limit_mps(road: RoadMap) -> float:
+    """The highest speed limit along the ego route [m/s]: the top of the action's speed range
+    (`EndConditions.of`)."""
+    return max(road.lanes[i].speed_limit_mps for i in road.ego_route)
+
+
+def action_primitive(obs: Observation, action: np.ndarray, end_conditions: EndConditions,
+                     smp: SmpConfig) -> Primitive:
+    """The primitive an action [2] in [-1, 1] (clipped) stands for, from the ego's current
+    Frenet state on its route."""
+    v_target, d_target = end_conditions.from_action(action)
+    path = obs.road.route_path
+    return generate(frenet_state(obs.ego, path), v_target, d_target, path, obs.t_s,
+                    obs.scenario.ego.limits, smp)
+
+
 def _space(shape: tuple[int, ...], dtype: type) -> spaces.Box:
     if dtype is np.bool_:
         return spaces.Box(0, 1, shape, dtype=np.bool_)
@@ -116,8 +149,7 @@ class PadaiEnv(gym.Env):
         if unknown:
             raise ValueError(f'modes: unknown in {self.scenario.name}: {", ".join(unknown)}')
         self.sim = Simulator(self.scenario, config.sim)
-        road = self.sim.road
-        self.speed_limit_mps = max(road.lanes[i].speed_limit_mps for i in road.ego_route)
+        self.speed_limit_mps = route_speed_limit_mps(self.sim.road)
         self.end_conditions = EndConditions.of(self.scenario, self.speed_limit_mps)
         self.mechanism = (SafetyMechanism(predictor or ConstantVelocityPredictor(),
                                           config.safety) if config.use_safety else None)
@@ -158,10 +190,8 @@ class PadaiEnv(gym.Env):
         if self._obs is None:
             raise RuntimeError('call reset() before step()')
         c, obs = self.config, self._obs
-        v_target, d_target = self.end_conditions.from_action(action)
-        path = obs.road.route_path
-        prim = generate(frenet_state(obs.ego, path), v_target, d_target, path, obs.t_s,
-                        self.scenario.ego.limits, c.smp)
+        prim = action_primitive(obs, action, self.end_conditions, c.smp)
+        v_target, d_target = prim.v_target_mps, prim.d_target_m
         s_before = obs.ego.s_m
         ex = execute(self.sim, obs, prim, c.t_exec_s, self.mechanism)
         res = ex.result
@@ -190,11 +220,7 @@ class PadaiEnv(gym.Env):
     def _observe(self) -> dict[str, np.ndarray]:
         n = self.config.observation.ego_history_steps + 1
         history = [st.ego for st in self.sim.record.steps[-n:]]
-        out = observe(self._obs, history, self.config.observation)
-        for name, value in out.items():
-            if value.dtype == np.float32:
-                np.clip(value, -FLOAT_BOUND, FLOAT_BOUND, out=value)
-        return out
+        return policy_observation(self._obs, history, self.config.observation)
 
 
 def make_env(config: dict[str, Any] | None = None) -> PadaiEnv:

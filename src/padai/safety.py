@@ -24,6 +24,7 @@ from padai.polynomial import evaluate, quintic
 from padai.predictor import Prediction, Predictor
 from padai.road import Polyline
 from padai.rss import Body, RssParams, check_crossing, check_pair, rss_preset
+from padai.scenario import EgoSpec
 from padai.sim import EgoState, Observation, Outcome, Simulator, StepResult
 from padai.smp import Primitive
 from padai.trajectory import Trajectory
@@ -166,6 +167,46 @@ def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
     return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, a)
 
 
+class PrimitiveRunner:
+    """One primitive under the mechanism, one simulation step at a time.
+
+    Checked when it starts (an infeasible primitive is never run), re-checked with `update` on
+    every fresh observation while it runs, and replaced by the proper response, until the next
+    decision, as soon as it stops satisfying RSS. `trajectory` is what the ego follows now.
+    `execute` drives it against the simulator and the Pad-AI planner from its plan calls, so
+    training and deployment run the same mechanism.
+    """
+
+    def __init__(self, obs: Observation, primitive: Primitive,
+                 mechanism: SafetyMechanism | None, ego: EgoSpec):
+        self.mechanism, self.ego = mechanism, ego
+        self.decel_mps2 = (mechanism.params.brake_min_mps2 if mechanism
+                           else ego.limits.fallback_decel_mps2)
+        self.trajectory: Trajectory = primitive.trajectory()
+        self.risky = False  # refused or terminated by the mechanism
+        self.reason = ''  # '' or why it is not (any longer) executed (infeasible, RSS)
+        self.verdict = SafetyVerdict(True)  # the one that terminated it, or the last safe one
+        self.terminated_s: float | None = None  # simulation time of the switch [s]
+        if primitive.infeasible is not None:
+            self._terminate(obs, primitive.infeasible)
+        else:
+            self.update(obs)
+
+    def update(self, obs: Observation) -> Trajectory:
+        """Re-check the running primitive on `obs` (nothing to do once terminated or without a
+        mechanism); the trajectory to follow from now."""
+        if self.mechanism is not None and not self.risky:
+            self.verdict = self.mechanism.check(self.trajectory, obs, self.ego.length_m,
+                                                self.ego.width_m)
+            if not self.verdict.safe:
+                self._terminate(obs, f'RSS {self.verdict.rule}')
+        return self.trajectory
+
+    def _terminate(self, obs: Observation, reason: str) -> None:
+        self.trajectory = proper_response(obs, self.decel_mps2)
+        self.risky, self.reason, self.terminated_s = True, reason, obs.t_s
+
+
 @dataclass(frozen=True)
 class Execution:
     """What happened while one decision ran."""
@@ -181,25 +222,14 @@ class Execution:
 def execute(sim: Simulator, obs: Observation, primitive: Primitive, t_exec_s: float,
             mechanism: SafetyMechanism | None) -> Execution:
     """Run `primitive` for t_exec_s under the mechanism (None: no safety mechanism)."""
-    spec = sim.scenario.ego
     n_steps = max(1, int(round(t_exec_s / sim.scenario.dt_s)))
-    decel = mechanism.params.brake_min_mps2 if mechanism else spec.limits.fallback_decel_mps2
-    traj, risky, reason = primitive.trajectory(), False, ''
-    verdict = SafetyVerdict(True)
-    if primitive.infeasible is not None:
-        traj, risky, reason = proper_response(obs, decel), True, primitive.infeasible
-    elif mechanism is not None:
-        verdict = mechanism.check(traj, obs, spec.length_m, spec.width_m)
-        if not verdict.safe:
-            traj, risky, reason = proper_response(obs, decel), True, f'RSS {verdict.rule}'
+    runner = PrimitiveRunner(obs, primitive, mechanism, sim.scenario.ego)
     res = None
     for k in range(n_steps):
-        res = sim.step(traj)
-        obs = res.observation
+        res = sim.step(runner.trajectory)
         if res.outcome is not Outcome.RUNNING:
             break
-        if mechanism is not None and not risky and k + 1 < n_steps:
-            verdict = mechanism.check(traj, obs, spec.length_m, spec.width_m)
-            if not verdict.safe:
-                traj, risky, reason = proper_response(obs, decel), True, f'RSS {verdict.rule}'
-    return Execution(res, k + 1, risky, not risky and k + 1 == n_steps, verdict, reason)
+        if k + 1 < n_steps:
+            runner.update(res.observation)
+    return Execution(res, k + 1, runner.risky, not runner.risky and k + 1 == n_steps,
+                     runner.verdict, runner.reason)
