@@ -124,3 +124,25 @@ def policy_from_checkpoint(ckpt: dict | Path) -> tuple[ActorCritic, ObsNormalize
     normalizer = ObsNormalizer(shapes, keys=ckpt['obs_norm_keys'])
     normalizer.load_state_dict(ckpt['obs_norm'])
     return agent.eval(), normalizer.eval()
+
+
+def initial_checkpoint(path: Path, env: Any, policy_config: PolicyConfig = PolicyConfig(),
+                       seed: int = 0) -> Path:
+    """A checkpoint of a freshly initialised, untrained policy (torch seeded with `seed`) for
+    the environment settings `env` (an `EnvConfig`), without observation normalisation: for
+    benchmarks and tests of the machinery around a policy before a trained one exists."""
+    from padai.observation import observation_shapes
+
+    shapes = {k: shape for k, (shape, _) in observation_shapes(env.observation).items()}
+    action_dim = 2  # (v_xe, d_ye), smp.EndConditions
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        agent = build_actor_critic(shapes, action_dim, policy_config)
+    optimizer = torch.optim.Adam(agent.parameters())
+    normalizer = ObsNormalizer(shapes, keys=())
+    return save_checkpoint(
+        path, model=agent.state_dict(), optimizer=optimizer.state_dict(),
+        obs_norm=normalizer.state_dict(), obs_norm_keys=[], ppo_config={},
+        policy_config=to_plain(policy_config), env=to_plain(env), obs_shapes=to_plain(shapes),
+        action_dim=action_dim, seed=seed, global_step=0, update=0,
+        torch_rng_state=torch.get_rng_state(), eval={}, best_eval=None)

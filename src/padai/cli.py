@@ -122,6 +122,16 @@ def cmd_train_predictor(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from padai.policy_export import export_onnx
+
+    if not args.checkpoint.is_file():
+        raise ConfigError(f'{args.checkpoint}: no such checkpoint')
+    out = args.output or args.checkpoint.with_suffix('.onnx')
+    print(f'wrote {export_onnx(args.checkpoint, out)}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='padai', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -197,6 +207,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--timing-episodes', type=int, default=1, help='episodes a mode to time '
                    'predict calls on (0: skip)')
     p.set_defaults(fn=cmd_train_predictor)
+
+    p = sub.add_parser('export', help="the checkpoint's deterministic policy (normalisation "
+                       'included) as ONNX')
+    p.add_argument('--checkpoint', type=Path, required=True, help='written by padai train')
+    p.add_argument('-o', '--output', type=Path, default=None,
+                   help='default: the checkpoint path with suffix .onnx (where the padai '
+                   'planner looks)')
+    p.set_defaults(fn=cmd_export)
     return parser
 
 
