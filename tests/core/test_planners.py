@@ -9,15 +9,31 @@ from padai.scenario import load_scenario
 from padai.sim import Outcome, Simulator
 
 
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory):
+    """Weights for the planners that need them: a freshly initialised policy, with its ONNX
+    graph next to it."""
+    from padai.checkpoint import initial_checkpoint
+    from padai.env import EnvConfig
+    from padai.policy_export import export_onnx
+
+    path = initial_checkpoint(tmp_path_factory.mktemp('policy') / 'policy.pt', EnvConfig())
+    export_onnx(path, path.with_suffix('.onnx'))
+    return str(path)
+
+
 @pytest.mark.parametrize('planner', sorted(PLANNERS))
 @pytest.mark.parametrize('name, hidden_mode', [('crossroad', 'both'), ('overtake', 'early'),
                                                ('t_intersection', 'late')])
-def test_no_planner_can_see_a_hidden_agent(planner, name, hidden_mode):
+@pytest.mark.filterwarnings('ignore:.*trained on')
+def test_no_planner_can_see_a_hidden_agent(planner, name, hidden_mode, request):
     """Two worlds, same seed, one with hidden agents: until one is observed, the planner must
     make the same plans in both."""
     sc = load_scenario(name)
     worlds = [Simulator(sc), Simulator(sc)]
-    planners = [make_planner(planner), make_planner(planner)]
+    needs = planner == 'padai'  # the learned policy
+    ckpt = request.getfixturevalue('checkpoint') if needs else None
+    planners = [make_planner(planner, ckpt), make_planner(planner, ckpt)]
     obs = [w.reset(mode, 3) for w, mode in zip(worlds, ('none', hidden_mode))]
     assert len(worlds[1].traffic.agents) > len(worlds[0].traffic.agents)
     for p in planners:

@@ -3,9 +3,11 @@
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
 from padai.planners.emp import EmPlanner
+from padai.planners.padai_planner import PadaiPlanner
 from padai.planners.rsa import RsaPlanner
 
-PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'rsa': RsaPlanner}
+PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'padai': PadaiPlanner,
+            'rsa': RsaPlanner}
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:

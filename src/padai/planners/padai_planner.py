@@ -1,0 +1,164 @@
+"""The Pad-AI planner: the trained policy's decision loop behind the `Planner` interface.
+
+    planner = PadaiPlanner('runs/overtake/best.pt')           # backend='onnx', CV predictor
+    padai eval --scenario overtake --planner padai --checkpoint runs/overtake/best.pt
+
+It runs exactly what `PadaiEnv` trained it on, with the settings rebuilt from the checkpoint's
+`EnvConfig` (observation layout, T_exec, motion primitives, safety mechanism):
+
+- every T_exec (`round(t_exec_s / dt)` plan calls; the harness calls `plan` every simulation
+  step) it decides: the observation (`env.policy_observation`, from its own history of the ego
+  states it was given, the same states the environment takes from the simulator's record), the
+  policy's mean action on it (normalised with the checkpoint's statistics; the deterministic
+  evaluation), the end conditions (`EndConditions`, up to the route's speed limit), the
+  primitive from the ego's current Frenet state (`env.action_primitive`), and its check by the
+  safety interaction mechanism (`safety.PrimitiveRunner`, which also turns an infeasible
+  primitive into the proper response);
+- at every call in between it re-checks the running primitive against fresh predictions and,
+  once it stops satisfying RSS, follows the proper response until the next decision.
+
+`PadaiEnv.step` runs the same `PrimitiveRunner` through `safety.execute`, so a planner episode
+is the environment's episode with the same policy (tested, outcome by outcome).
+
+Backends: 'onnx' (default) runs the graph `padai export` wrote next to the checkpoint (same
+name, .onnx) in onnxruntime on one thread; without it (or when it is stale) the policy is
+exported on the fly into a temporary folder, and without onnxruntime it runs in torch, with a
+warning either way (`policy_export.load_policy`). 'torch' runs the checkpoint's modules.
+
+Predictor of the mechanism: 'constant_velocity' (as in training), 'learned' (the learned
+predictor's checkpoint `models/predictor.pt`, falling back to constant velocity with a warning
+while there is none) or a path to such a checkpoint.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from padai.env import action_primitive, EnvConfig, policy_observation, route_speed_limit_mps
+from padai.predictor import ConstantVelocityPredictor, Predictor
+from padai.safety import PrimitiveRunner, SafetyMechanism
+from padai.scenario import Scenario
+from padai.sim import EgoState, Observation, SimConfig
+from padai.smp import EndConditions
+from padai.trajectory import Trajectory
+
+LEARNED_PREDICTOR = Path('models/predictor.pt')  # relative to the working directory or the repo
+
+
+def make_predictor(spec: str) -> Predictor:
+    """'constant_velocity', 'learned' (`LEARNED_PREDICTOR`; constant velocity with a warning
+    while it does not exist) or the path of a learned-predictor checkpoint."""
+    if spec == 'constant_velocity':
+        return ConstantVelocityPredictor()
+    if spec == 'learned':
+        repo = Path(__file__).resolve().parents[3]
+        found = [p for p in (LEARNED_PREDICTOR, repo / LEARNED_PREDICTOR) if p.exists()]
+        if not found:
+            warnings.warn(f'no learned predictor at {LEARNED_PREDICTOR} (padai train-predictor '
+                          f'writes it); using constant velocity', stacklevel=3)
+            return ConstantVelocityPredictor()
+        path = found[0]
+    else:
+        path = Path(spec)
+        if not path.exists():
+            raise ValueError(f'predictor: expected constant_velocity, learned or a checkpoint '
+                             f'path, got {spec!r} (no such file)')
+    from padai.learned_predictor import LearnedPredictor
+    return LearnedPredictor.load(path)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One decision of the planner (the content of a `padai_msgs/Decision`)."""
+
+    t_s: float  # simulation time [s]
+    action: np.ndarray  # [2] the policy's mean action in (-1, 1)
+    value: float  # the critic's value of the observation
+    v_target_mps: float  # end condition v_xe [m/s]
+    d_target_m: float  # end condition d_ye [m]
+    infeasible: str | None  # why the primitive is not dynamically feasible, or None
+    safe: bool  # the primitive passed the mechanism's first check (and was feasible)
+    policy_s: float  # wall time of the policy call [s]
+    compute_s: float  # wall time of the whole decision: observation, policy, primitive, check
+
+
+class PadaiPlanner:
+    """The trained Pad-AI policy under the safety mechanism (see the module docstring)."""
+
+    name = 'padai'
+
+    def __init__(self, checkpoint: str, predictor: str = 'constant_velocity',
+                 backend: str = 'onnx'):
+        # torch only now, so that registering the planner costs the other planners nothing.
+        from padai.checkpoint import from_plain, load_checkpoint
+        from padai.policy_export import load_policy
+
+        path = Path(checkpoint)
+        if not path.is_file():
+            raise ValueError(f'{path}: no such checkpoint')
+        ckpt = load_checkpoint(path)
+        self.checkpoint = path
+        self.config: EnvConfig = from_plain(EnvConfig, ckpt['env'])
+        if self.config.sim != SimConfig():
+            warnings.warn(f'{path}: trained with simulator settings {self.config.sim}; the '
+                          f'observation matches training only on a simulator with them',
+                          stacklevel=2)
+        self.policy = load_policy(path, backend, ckpt)
+        self.backend = self.policy.backend  # what runs (a fallback may differ from the ask)
+        self.predictor = make_predictor(predictor)
+        self.mechanism = (SafetyMechanism(self.predictor, self.config.safety)
+                          if self.config.use_safety else None)
+        self.decisions: list[Decision] = []  # this episode's, in order
+        self.runner: PrimitiveRunner | None = None  # the primitive running now
+        self.last_input: dict[str, np.ndarray] | None = None  # the last decision's observation
+        self._history: deque[EgoState] = deque(
+            maxlen=self.config.observation.ego_history_steps + 1)
+        self._end: EndConditions | None = None
+        self._every_s = 0.0
+        self._next_s = 0.0
+
+    def reset(self, scenario: Scenario) -> None:
+        """Forget the previous episode."""
+        if self.config.scenario not in (scenario.name, scenario.file):
+            warnings.warn(f'{self.checkpoint}: trained on {self.config.scenario}, planning in '
+                          f'{scenario.name}', stacklevel=2)
+        self.decisions = []
+        self.runner = self.last_input = None
+        self._history.clear()
+        self._end = None
+        n_steps = max(1, int(round(self.config.t_exec_s / scenario.dt_s)))
+        self._every_s = n_steps * scenario.dt_s
+
+    def plan(self, observation: Observation) -> Trajectory:
+        """The trajectory to follow from now: a new decision every T_exec, otherwise the running
+        primitive re-checked (or the proper response it was replaced by)."""
+        obs = observation
+        if self._history and self._history[-1].t_s >= obs.ego.t_s - 1e-9:
+            self._history.pop()  # the same instant again: keep the newer state
+        self._history.append(obs.ego)
+        if self.runner is None or obs.t_s >= self._next_s - 1e-6:
+            self._decide(obs)
+            self._next_s = round(obs.t_s + self._every_s, 9)
+            return self.runner.trajectory
+        return self.runner.update(obs)
+
+    def _decide(self, obs: Observation) -> None:
+        t0 = time.perf_counter()
+        if self._end is None:
+            self._end = EndConditions.of(obs.scenario, route_speed_limit_mps(obs.road))
+        x = self.last_input = policy_observation(obs, self._history, self.config.observation)
+        t1 = time.perf_counter()
+        mean, value = self.policy({k: v[None] for k, v in x.items()})
+        policy_s = time.perf_counter() - t1
+        action = np.asarray(mean[0], dtype=np.float64)
+        prim = action_primitive(obs, action, self._end, self.config.smp)
+        self.runner = PrimitiveRunner(obs, prim, self.mechanism, obs.scenario.ego)
+        self.decisions.append(Decision(
+            obs.t_s, action, float(value[0]), prim.v_target_mps, prim.d_target_m,
+            prim.infeasible, not self.runner.risky, policy_s, time.perf_counter() - t0))
