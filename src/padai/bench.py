@@ -8,7 +8,9 @@ visibility and observation for every step); the constant-speed planner that feed
 apart. The crossroad is also run with four crossing agents (its `both` mode doubled). Then every
 registered planner that needs no checkpoint is evaluated (`padai.evaluate`, one worker, M
 episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and episodes per
-minute, which on one core is the throughput of one `padai eval` worker.
+minute, which on one core is the throughput of one `padai eval` worker. Last, the Pad-AI
+planner's time per decision (observation, policy, primitive, safety check) and per plan call,
+with `--padai-checkpoint` or else a freshly initialised policy.
 """
 
 from __future__ import annotations
@@ -98,12 +100,54 @@ def bench_planners(episodes_per_mode: int) -> None:
                   f'{r["episodes_per_min_per_worker"]:>12.0f}')
 
 
+def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
+    """Print the Pad-AI planner's decision time (observation, policy, primitive and safety
+    check; onnx backend) and its policy call alone, p50/p99, per scenario; with no checkpoint
+    given, a freshly initialised (untrained) policy's, exported to ONNX first."""
+    import tempfile
+    from pathlib import Path
+
+    from padai.checkpoint import initial_checkpoint
+    from padai.env import EnvConfig
+    from padai.evaluate import episode_jobs, run_one
+    from padai.planners.padai_planner import PadaiPlanner
+    from padai.policy_export import export_onnx
+
+    label = checkpoint or 'freshly initialised policy (untrained)'
+    print(f'\npadai planner: {label}, onnx backend, {episodes_per_mode} episode(s) per mode')
+    head = (f'{"scenario":<15} {"decisions":>9} {"decide p50":>10} {"decide p99":>10} '
+            f'{"policy p50":>10} {"policy p99":>10} {"plan p50":>9} {"plan p99":>9} '
+            f'{"session":>8}')
+    print(head)
+    print('-' * len(head))
+    with tempfile.TemporaryDirectory(prefix='padai-bench-') as tmp:
+        for name in ('overtake', 't_intersection', 'crossroad'):
+            path = checkpoint
+            if path is None:
+                path = initial_checkpoint(Path(tmp) / f'{name}.pt', EnvConfig(scenario=name))
+                export_onnx(path, path.with_suffix('.onnx'))
+            planner = PadaiPlanner(str(path))
+            sc = load_scenario(name)
+            sim, decide, policy, plan = Simulator(sc), [], [], []
+            for job in episode_jobs(sc.mode_names, episodes_per_mode * len(sc.modes), 0):
+                plan += run_one(sim, planner, *job)[1]
+                decide += [d.compute_s for d in planner.decisions]
+                policy += [d.policy_s for d in planner.decisions]
+            ms = [np.percentile(np.array(x) * 1e3, [50, 99]) for x in (decide, policy, plan)]
+            print(f'{name:<15} {len(decide):>9} {ms[0][0]:>8.3f}ms {ms[0][1]:>8.3f}ms '
+                  f'{ms[1][0]:>8.3f}ms {ms[1][1]:>8.3f}ms {ms[2][0]:>7.3f}ms {ms[2][1]:>7.3f}ms '
+                  f'{planner.policy.startup_s * 1e3:>6.1f}ms')
+    print('target: decision p99 < 5 ms on one core')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
     parser.add_argument('--eval-episodes', type=int, default=2,
                         help='episodes per mode for the planner timings')
+    parser.add_argument('--padai-checkpoint', default=None,
+                        help='policy of the padai planner timings (default: an untrained one)')
     args = parser.parse_args(argv)
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -125,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
               f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
     print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
     bench_planners(args.eval_episodes)
+    bench_padai(args.eval_episodes, args.padai_checkpoint)
     return 0
 
 
