@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench clean distclean
+.PHONY: setup test demo bench baselines clean distclean
 
 setup:
 	scripts/setup.sh
@@ -24,6 +24,18 @@ demo: setup
 
 bench: setup
 	$(IN_ENV) python -m padai.bench
+
+# The baselines' table in the README: 100 episodes per scenario and planner, seeds 1000-1099
+# (never used for training), then the paper-style table and figures.
+BASELINE_PLANNERS ?= constant_speed emp rsa
+BASELINE_WORKERS ?= 2
+baselines: setup
+	$(IN_ENV) for s in overtake t_intersection crossroad; do \
+	  for p in $(BASELINE_PLANNERS); do \
+	    padai eval --scenario $$s --planner $$p --episodes 100 --seed 1000 \
+	      --workers $(BASELINE_WORKERS) --json results/baselines/$$s-$$p.json || exit 1; \
+	  done; done; \
+	padai report results/baselines/*.json -o results/baselines/report
 
 # Build outputs and caches; keeps .venv, which takes a minute to make again.
 clean:
