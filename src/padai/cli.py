@@ -186,10 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('collect-prediction-data', help='auto-labelled agent histories and '
                        'futures for the learned predictor (train and held-out splits)')
     p.add_argument('--out', type=Path, required=True, help='directory for the split files')
-    p.add_argument('--train-seeds', default='0:60', help="seeds, e.g. '0:60' or '1,2,5'")
-    p.add_argument('--heldout-seeds', default='10000:10020', help='seeds never trained on')
+    p.add_argument('--train-seeds', default='0:45', help="seeds, e.g. '0:45' or '1,2,5'")
+    p.add_argument('--heldout-seeds', default='10000:10015', help='seeds never trained on')
     p.add_argument('--scenarios', default='overtake,t_intersection,crossroad')
-    p.add_argument('--planners', default='constant_speed,rsa', help='ego planners, each runs '
+    p.add_argument('--planners', default='constant_speed,rsa,emp', help='ego planners, each runs '
                    'every episode')
     p.add_argument('--stride', type=int, default=3, help='take samples every N steps')
     p.set_defaults(fn=cmd_collect_prediction_data)

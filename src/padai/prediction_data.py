@@ -283,9 +283,9 @@ class CollectionConfig:
     """What to roll out: every planner in every mode of every scenario for every seed."""
 
     scenarios: tuple[str, ...] = ('overtake', 't_intersection', 'crossroad')
-    planners: tuple[str, ...] = ('constant_speed', 'rsa')
-    train_seeds: tuple[int, ...] = tuple(range(60))
-    heldout_seeds: tuple[int, ...] = tuple(range(10_000, 10_020))
+    planners: tuple[str, ...] = ('constant_speed', 'rsa', 'emp')
+    train_seeds: tuple[int, ...] = tuple(range(45))
+    heldout_seeds: tuple[int, ...] = tuple(range(10_000, 10_015))
     data: PredictionDataConfig = field(default_factory=PredictionDataConfig)
 
     def __post_init__(self):

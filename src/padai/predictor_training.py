@@ -1,9 +1,11 @@
 """Training and evaluation of the learned predictor (`padai train-predictor`).
 
-    padai collect-prediction-data --out out/prediction_data --train-seeds 0:60 \\
-        --heldout-seeds 10000:10020 --stride 3
-    padai train-predictor --data out/prediction_data --out models/predictor.pt --epochs 12 \\
-        --seed 0 --threads 2
+    padai collect-prediction-data --out out/prediction_data_v2 --train-seeds 0:45 \\
+        --heldout-seeds 10000:10015 --stride 3 --planners constant_speed,rsa,emp
+    padai train-predictor --data out/prediction_data_v2 --out models/predictor.pt --epochs 12 \\
+        --seed 0 --threads 1
+
+(one torch thread: on a shared 2-core machine two threads were several times slower).
 
 The loss is the mean Euclidean error over the valid future points of each sample (its ADE),
 averaged over the batch, minimised with AdamW and a cosine learning-rate decay. Everything
@@ -237,7 +239,10 @@ def run_training(data_dir: Path, out: Path, cfg: TrainConfig, init: Path | None 
     heldout = load_split(data_dir / 'heldout.npz')
     metrics = evaluate_split(model, heldout)
     print(format_metrics(metrics))
-    report = {'command': command, 'dataset': {'dir': str(data_dir), **meta},
+    from padai.checkpoint import code_version
+
+    report = {'command': command, 'code_version': code_version(),
+              'dataset': {'dir': str(data_dir), **meta},
               'train_config': asdict(cfg), 'init': None if init is None else str(init),
               'train_samples': int(min(len(train_arrays['t_s']), cfg.max_samples or 1e18)),
               'heldout_samples': int(len(heldout['t_s'])), 'epoch_losses_m': losses,
