@@ -25,7 +25,7 @@ from padai.road import Lane, Polyline, RoadMap, fillet
 from padai.scenario import Scenario, sample
 from padai.traffic import Traffic, spawn_agent
 from padai.trajectory import Trajectory, check_trajectory
-from padai.visibility import observed_mask, occluder_edges, visible_region
+from padai.visibility import boxes_overlap, observed_mask, occluder_edges, visible_region
 
 
 class Outcome(enum.IntEnum):
@@ -254,7 +254,11 @@ class Simulator:
             edges = np.concatenate([edges, occluder_edges(foot)])
         origin = self.sensor_xy()
         range_m = self.scenario.sensor.range_m
-        region = visible_region(origin, range_m, edges, self.config.arc_tolerance_m)
+        # Overlapping occluders need the (costlier) search for crossing edges; they are rare.
+        boxes = np.concatenate([self._building_boxes, np.stack(
+            [foot.min(axis=1), foot.max(axis=1)], axis=1)]) if len(foot) else self._building_boxes
+        overlap = boxes_overlap(boxes[:, 0], boxes[:, 1])
+        region = visible_region(origin, range_m, edges, self.config.arc_tolerance_m, overlap)
         seen = observed_mask(region, foot, origin, range_m)
         states = np.array([[*pose, ag.v_mps, ag.spec.length_m, ag.spec.width_m]
                            for ag, pose in zip(act, self.traffic.poses)]).reshape(-1, 6)

@@ -40,11 +40,12 @@ def occluder_edges(polygons: list[np.ndarray] | np.ndarray) -> np.ndarray:
 
 
 def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
-                   arc_tolerance_m: float = 0.05) -> np.ndarray:
+                   arc_tolerance_m: float = 0.05, may_overlap: bool = True) -> np.ndarray:
     """Visible region from `origin` [2] as a counter-clockwise star polygon [K, 2].
 
     edges: [M, 2, 2] occluding segments of counter-clockwise polygons (see `occluder_edges`).
-    Occluders are opaque; the sensor sees up to `range_m`.
+    Occluders are opaque; the sensor sees up to `range_m`. `may_overlap=False` (the caller
+    knows no two occluders overlap) skips the search for crossing edges.
     """
     origin = np.asarray(origin, dtype=np.float64)
     a = edges[:, 0, :] - origin  # [M, 2] edge starts relative to the sensor
@@ -77,13 +78,16 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
             ang = np.arctan2(p[:, 1], p[:, 0])
             angles += [ang - _EPS_RAD, ang, ang + _EPS_RAD]
         # Where two edges cross (overlapping occluders): the nearest edge changes there too.
-        if len(a) > 1:
+        if may_overlap and len(a) > 1:
             cross_e = e[:, None, 0] * e[None, :, 1] - e[:, None, 1] * e[None, :, 0]  # [M, M]
             da = a[None, :, :] - a[:, None, :]  # [M, M, 2]: a_j - a_i
             with np.errstate(divide='ignore', invalid='ignore'):
                 u = (da[..., 0] * e[None, :, 1] - da[..., 1] * e[None, :, 0]) / cross_e
                 w = (da[..., 0] * e[:, None, 1] - da[..., 1] * e[:, None, 0]) / cross_e
-            hit = (np.abs(cross_e) > 1e-12) & (u > 0.0) & (u < 1.0) & (w > 0.0) & (w < 1.0)
+            # Strictly inside both edges: edges of one polygon meet only at shared vertices.
+            inner = 1e-9
+            hit = ((np.abs(cross_e) > 1e-12) & (u > inner) & (u < 1.0 - inner)
+                   & (w > inner) & (w < 1.0 - inner))
             if hit.any():
                 i, _ = np.nonzero(hit)
                 p = a[i] + u[hit][:, None] * e[i]
@@ -107,6 +111,15 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
             t_hit = np.where(valid, num_t[None, :] / denom, np.inf)
         dist = np.minimum(dist, t_hit.min(axis=1))
     return origin + d * dist[:, None]
+
+
+def boxes_overlap(lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether any two of the axis-aligned boxes [N, 2] (lower and upper corners) overlap."""
+    n = len(lo)
+    if n < 2:
+        return False
+    touch = ((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :])).all(-1)
+    return bool(touch[~np.eye(n, dtype=bool)].any())
 
 
 def observed_mask(region: np.ndarray, footprints: np.ndarray, origin: np.ndarray | None = None,

@@ -131,3 +131,16 @@ def test_region_matches_an_independent_shadow_construction(scene):
     # Only the range arcs are approximated, by chords with sagitta <= tol, each losing at most
     # 2/3 * tol * chord of area; along occluders the two agree exactly.
     assert region.symmetric_difference(reference).area <= 0.7 * 2.0 * np.pi * range_m * tol
+
+
+def test_boxes_overlap_and_skipping_the_crossing_search_when_nothing_overlaps():
+    from padai.visibility import boxes_overlap
+    lo = np.array([[0.0, 0.0], [2.0, 2.0], [10.0, 0.0]])
+    hi = np.array([[1.0, 1.0], [3.0, 3.0], [11.0, 1.0]])
+    assert not boxes_overlap(lo, hi)
+    assert boxes_overlap(np.vstack([lo, [[0.5, 0.5]]]), np.vstack([hi, [[2.5, 2.5]]]))
+    # Separate boxes: the region is the same with and without the crossing search.
+    boxes = [box_corners(20.0, 0.0, 0.3, 6.0, 2.0)[0], box_corners(-15.0, 8.0, 1.0, 4.0, 2.0)[0]]
+    edges = occluder_edges(boxes)
+    np.testing.assert_array_equal(visible_region(np.zeros(2), 50.0, edges),
+                                  visible_region(np.zeros(2), 50.0, edges, may_overlap=False))
