@@ -29,14 +29,7 @@ TINY = PredictorModelConfig(width=32, head_hidden=64, max_lanes=8)
 DATA = PredictionDataConfig()
 
 
-@pytest.fixture(scope='module', autouse=True)
-def one_thread():
-    """One torch thread: faster for these tiny batches on a shared machine, and reproducible
-    results need the same thread count anyway."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures('one_thread')
 
 
 @pytest.fixture(scope='module')

@@ -41,12 +41,7 @@ def reference(checkpoint):
     return jobs, [env_episode(env, agent, normalizer, mode, seed) for _, mode, seed in jobs]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures('one_thread')
 
 
 def planner_episode(planner, mode, seed):

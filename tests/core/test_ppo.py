@@ -17,12 +17,7 @@ from rl_toys import ChainEnv, make_fake_drive
 GAMMA = 0.9
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures('one_thread')
 
 
 def discounted(rewards, gamma=GAMMA):
