@@ -64,7 +64,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from padai.demo import run_demo
 
-    run_demo(episodes_per_mode=args.episodes, out_dir=args.out, planner_name=args.planner)
+    for planner in args.planner.split(','):
+        run_demo(episodes_per_mode=args.episodes, out_dir=args.out, planner_name=planner)
+        print()
     return 0
 
 
@@ -157,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('demo', help='every scenario and mode: outcome table and pictures')
     p.add_argument('--episodes', type=int, default=25, help='episodes per mode')
     p.add_argument('--out', type=Path, default=Path('out/demo'))
-    p.add_argument('--planner', default='constant_speed')
+    p.add_argument('--planner', default='constant_speed,padai',
+                   help='comma-separated planners; padai runs where a policy is shipped')
     p.set_defaults(fn=cmd_demo)
 
     p = sub.add_parser('eval', help='closed-loop evaluation of a planner; metrics as JSON')

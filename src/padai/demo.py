@@ -1,4 +1,5 @@
-"""`make demo`: every scenario and mode with one planner; outcome table and pictures."""
+"""`make demo`: every scenario and mode with the constant-speed ego, then the shipped Pad-AI
+policies where a scenario has one; outcome tables and pictures."""
 
 from __future__ import annotations
 
@@ -15,12 +16,20 @@ def _pct(x: float) -> str:
     return f'{100.0 * x:5.1f}'
 
 
+MODELS_DIR = Path(__file__).resolve().parents[2] / 'models'
+
+
+def shipped_policy(scenario: str) -> Path | None:
+    """The policy shipped in the repository for a scenario, if there is one."""
+    path = MODELS_DIR / scenario / 'policy.pt'
+    return path if path.exists() else None
+
+
 def run_demo(episodes_per_mode: int = 25, out_dir: Path = Path('out/demo'),
              planner_name: str = 'constant_speed') -> dict[str, dict[str, Summary]]:
     """Run `episodes_per_mode` seeded episodes of every mode of every scenario; print a table
     and write one picture per scenario (the first collision, else the first episode, at the
-    moment of its end)."""
-    planner = make_planner(planner_name)
+    moment of its end). The `padai` planner runs only where a policy is shipped."""
     results: dict[str, dict[str, Summary]] = {}
     header = (f'{"scenario":<15} {"mode":<10} {"episodes":>8} {"success%":>8} '
               f'{"collision%":>10} {"timeout%":>8} {"offroad%":>8} {"speed m/s":>9}')
@@ -29,6 +38,11 @@ def run_demo(episodes_per_mode: int = 25, out_dir: Path = Path('out/demo'),
     print(header)
     print('-' * len(header))
     for name in list_scenarios():
+        checkpoint = shipped_policy(name) if planner_name == 'padai' else None
+        if planner_name == 'padai' and checkpoint is None:
+            print(f'{name:<15} (no shipped policy)')
+            continue
+        planner = make_planner(planner_name, checkpoint)
         sim = Simulator(load_scenario(name))
         results[name] = {}
         picture = None
@@ -53,7 +67,7 @@ def run_demo(episodes_per_mode: int = 25, out_dir: Path = Path('out/demo'),
             rec = run_episode(sim, planner, sim.scenario.mode_names[0], 0)
             picture = (rec.mode, 0, rec.steps[-1])
         mode, seed, step = picture
-        out = draw_step(sim, step, Path(out_dir) / f'{name}.png',
+        out = draw_step(sim, step, Path(out_dir) / f'{name}-{planner_name}.png',
                         title=f'{name} / {mode} / seed {seed} / t = {step.t_s:.1f} s')
         print(f'  picture: {out}')
     return results
