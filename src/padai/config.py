@@ -16,12 +16,17 @@ class ConfigError(ValueError):
     """A configuration file is missing a key, has a wrong type or value, or an unknown key."""
 
 
-def load_yaml(path: Path) -> dict:
-    """Read a YAML file that must hold a mapping."""
+def read_text(path: Path) -> str:
+    """A configuration or results file's text; an unreadable file is a ConfigError."""
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text()
     except OSError as err:
         raise ConfigError(f'{path}: cannot read: {err.strerror}') from None
+
+
+def load_yaml(path: Path) -> dict:
+    """Read a YAML file that must hold a mapping."""
+    text = read_text(path)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:

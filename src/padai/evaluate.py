@@ -54,7 +54,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from padai.config import ConfigError, Reader
+from padai.config import ConfigError, Reader, read_text
 from padai.planners import Planner, make_planner
 from padai.rollout import Summary, mean_speed, run_episode
 from padai.scenario import load_scenario
@@ -266,10 +266,7 @@ def load_results(path: str | Path) -> dict:
     a missing key or a wrong value.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read: {err.strerror}') from None
+    text = read_text(path)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:
