@@ -10,7 +10,7 @@ registered planner that needs no checkpoint is evaluated (`padai.evaluate`, one 
 episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and episodes per
 minute, which on one core is the throughput of one `padai eval` worker. Last, the Pad-AI
 planner's time per decision (observation, policy, primitive, safety check) and per plan call,
-with `--padai-checkpoint` or else a freshly initialised policy.
+with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
 """
 
 from __future__ import annotations
@@ -103,17 +103,19 @@ def bench_planners(episodes_per_mode: int) -> None:
 def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
     """Print the Pad-AI planner's decision time (observation, policy, primitive and safety
     check; onnx backend) and its policy call alone, p50/p99, per scenario; with no checkpoint
-    given, a freshly initialised (untrained) policy's, exported to ONNX first."""
+    given, the scenario's shipped policy, or else a freshly initialised (untrained) one,
+    exported to ONNX first."""
     import tempfile
     from pathlib import Path
 
     from padai.checkpoint import initial_checkpoint
+    from padai.demo import shipped_policy
     from padai.env import EnvConfig
     from padai.evaluate import episode_jobs, run_one
     from padai.planners.padai_planner import PadaiPlanner
     from padai.policy_export import export_onnx
 
-    label = checkpoint or 'freshly initialised policy (untrained)'
+    label = checkpoint or 'shipped policy where there is one, else untrained'
     print(f'\npadai planner: {label}, onnx backend, {episodes_per_mode} episode(s) per mode')
     head = (f'{"scenario":<15} {"decisions":>9} {"decide p50":>10} {"decide p99":>10} '
             f'{"policy p50":>10} {"policy p99":>10} {"plan p50":>9} {"plan p99":>9} '
@@ -122,10 +124,11 @@ def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
     print('-' * len(head))
     with tempfile.TemporaryDirectory(prefix='padai-bench-') as tmp:
         for name in ('overtake', 't_intersection', 'crossroad'):
-            path = checkpoint
+            path = checkpoint or shipped_policy(name)
             if path is None:
                 path = initial_checkpoint(Path(tmp) / f'{name}.pt', EnvConfig(scenario=name))
                 export_onnx(path, path.with_suffix('.onnx'))
+                print(f'{name:<15} (untrained policy)')
             planner = PadaiPlanner(str(path))
             sc = load_scenario(name)
             sim, decide, policy, plan = Simulator(sc), [], [], []
@@ -147,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--eval-episodes', type=int, default=2,
                         help='episodes per mode for the planner timings')
     parser.add_argument('--padai-checkpoint', default=None,
-                        help='policy of the padai planner timings (default: an untrained one)')
+                        help='policy of the padai planner timings (default: the shipped ones)')
     args = parser.parse_args(argv)
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
