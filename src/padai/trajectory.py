@@ -29,21 +29,6 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t_s)
 
-    @staticmethod
-    def from_poses(t_s, x_m, y_m) -> 'Trajectory':
-        """Build from stamped positions only (e.g. nav_msgs/Path), deriving yaw, v and a."""
-        t, x, y = (np.asarray(v, dtype=np.float64) for v in (t_s, x_m, y_m))
-        if len(t) < 2:
-            return Trajectory(t, x, y, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))
-        dx, dy, dt = np.diff(x), np.diff(y), np.diff(t)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            v_seg = np.hypot(dx, dy) / dt
-        yaw_seg = np.arctan2(dy, dx)
-        yaw = np.concatenate([yaw_seg, yaw_seg[-1:]])
-        v = np.concatenate([v_seg[:1], 0.5 * (v_seg[1:] + v_seg[:-1]), v_seg[-1:]])
-        a = np.gradient(v, t) if len(t) > 2 else np.zeros_like(t)
-        return Trajectory(t, x, y, yaw, v, a)
-
     def sample(self, t: float) -> tuple[float, float, float, float]:
         """(x, y, yaw, v) at absolute time t: linear between samples (yaw the short way round),
         held at the ends."""

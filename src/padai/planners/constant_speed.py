@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.polynomial import evaluate, quintic
+from padai.planners.lateral import LateralMove
 from padai.scenario import Scenario
 from padai.sim import Observation
 from padai.trajectory import Trajectory
@@ -35,13 +35,12 @@ class ConstantSpeedPlanner:
         self.p = params
         self.speed: float | None = None
         self.offsets = (0.0, 0.0)
-        self._target = 0.0
-        self._move: tuple[float, np.ndarray] | None = None  # (start time, quintic coefficients)
+        self._move = LateralMove(params.lane_change_s)
 
     def reset(self, scenario: Scenario) -> None:
         self.speed = None
         self.offsets = scenario.ego.lateral_offset_range_m
-        self._target, self._move = 0.0, None
+        self._move.reset()
 
     def _target_offset(self, obs: Observation) -> float:
         ego, path = obs.ego, obs.road.route_path
@@ -64,20 +63,8 @@ class ConstantSpeedPlanner:
         if self.speed is None:
             self.speed = obs.ego.v_mps
         ego, path, p = obs.ego, obs.road.route_path, self.p
-        heading = float(path.heading(ego.s_m))
-        d_dot = ego.v_mps * np.sin(ego.yaw_rad - heading)
-        target = self._target_offset(obs)
-        if target != self._target or self._move is None:
-            # A lateral move is planned once and then followed to its end (open loop), so that
-            # replanning every step does not keep postponing it.
-            self._target = target
-            self._move = (obs.t_s, quintic(ego.d_m, d_dot, 0.0, target, 0.0, 0.0,
-                                           p.lane_change_s))
-        t0, coeffs = self._move
         tau = np.arange(0.0, p.horizon_s + 0.5 * p.dt_s, p.dt_s)
-        tm = np.minimum(obs.t_s - t0 + tau, p.lane_change_s)  # time into the move
-        d = evaluate(coeffs, tm)
-        d_rate = np.where(tm < p.lane_change_s, evaluate(coeffs, tm, 1), 0.0)
+        d, d_rate = self._move.sample(obs, self._target_offset(obs), tau)
         s = ego.s_m + self.speed * tau
         xy = path.position(s, d)
         yaw = path.heading(s) + np.arctan2(d_rate, max(self.speed, 0.1))

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from padai.polynomial import evaluate, quintic
+from padai.planners.lateral import LateralMove
 from padai.road import Polyline
 from padai.scenario import Scenario
 from padai.sim import Observation, build_road
@@ -86,7 +86,7 @@ class RsaPlanner:
         if scenario.file != self._scenario_file:
             self._prepare(scenario)
         self._passing: int | None = None  # id of the vehicle being overtaken
-        self._move: tuple[float, float, np.ndarray] | None = None  # (t0, target, quintic)
+        self._move = LateralMove(self.p.lane_change_s)
 
     def _prepare(self, scenario: Scenario) -> None:
         road = build_road(scenario)
@@ -233,15 +233,7 @@ class RsaPlanner:
         tau = np.arange(0.0, p.horizon_s + 0.5 * p.dt_s, p.dt_s)
         v = np.clip(ego.v_mps + acc * tau, 0.0, max(self.speed_limit, ego.v_mps))
         s = ego.s_m + np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * p.dt_s)])
-        if self._move is None or self._move[1] != target:
-            heading = float(path.heading(ego.s_m))
-            d_dot = ego.v_mps * math.sin(ego.yaw_rad - heading)
-            self._move = (obs.t_s, target, quintic(ego.d_m, d_dot, 0.0, target, 0.0, 0.0,
-                                                   p.lane_change_s))
-        t0, _, coeffs = self._move
-        tm = np.minimum(obs.t_s - t0 + tau, p.lane_change_s)
-        d = evaluate(coeffs, tm)
-        d_rate = np.where(tm < p.lane_change_s, evaluate(coeffs, tm, 1), 0.0)
+        d, d_rate = self._move.sample(obs, target, tau)
         xy = path.position(s, d)
         yaw = path.heading(s) + np.arctan2(d_rate, np.maximum(v, 1.0))
         a = np.gradient(v, tau)
