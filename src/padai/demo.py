@@ -16,6 +16,12 @@ def _pct(x: float) -> str:
     return f'{100.0 * x:5.1f}'
 
 
+def _row(scenario: str, mode: str, s: Summary) -> str:
+    return (f'{scenario:<15} {mode:<10} {s.episodes:>8} {_pct(s.success_rate):>8} '
+            f'{_pct(s.collision_rate):>10} {_pct(s.timeout_rate):>8} '
+            f'{_pct(s.offroad_rate):>8} {s.speed_mps:>9.1f}')
+
+
 MODELS_DIR = Path(__file__).resolve().parents[2] / 'models'
 
 
@@ -56,13 +62,9 @@ def run_demo(episodes_per_mode: int = 25, out_dir: Path = Path('out/demo'),
                     picture = (mode, seed, rec.steps[-1])
             all_records += records
             s = results[name][mode] = Summary.of(records)
-            print(f'{name:<15} {mode:<10} {s.episodes:>8} {_pct(s.success_rate):>8} '
-                  f'{_pct(s.collision_rate):>10} {_pct(s.timeout_rate):>8} '
-                  f'{_pct(s.offroad_rate):>8} {s.speed_mps:>9.1f}')
+            print(_row(name, mode, s))
         s = results[name]['all'] = Summary.of(all_records)
-        print(f'{name:<15} {"all":<10} {s.episodes:>8} {_pct(s.success_rate):>8} '
-              f'{_pct(s.collision_rate):>10} {_pct(s.timeout_rate):>8} '
-              f'{_pct(s.offroad_rate):>8} {s.speed_mps:>9.1f}')
+        print(_row(name, 'all', s))
         if picture is None:
             rec = run_episode(sim, planner, sim.scenario.mode_names[0], 0)
             picture = (rec.mode, 0, rec.steps[-1])
