@@ -37,7 +37,7 @@ from padai.scenario import load_scenario
 from padai.sim import EgoState, Observation, Outcome, SimConfig, Simulator
 from padai.smp import EndConditions, Primitive, SmpConfig, frenet_state, generate
 
-REWARD_TERMS = ('collision', 'offroad', 'progress', 'goal')
+REWARD_TERMS = ('collision', 'offroad', 'progress', 'goal', 'time')
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,11 @@ class RewardConfig:
     (route speed limit * t_exec_s), so 1 is a full step at the limit."""
     goal: float = 10.0
     """Bonus for reaching the goal."""
+    time_cost_per_s: float = 0.0
+    """Cost of each second of driving, charged on every step (0: none, the paper's reward).
+    Without it a creeping policy earns the same total progress as a fast one (only the
+    discount tells them apart), which is what the overtake policy learned; 0.1 makes a step
+    at a third of the limit (following the truck) net 0.23 and creeping net negative."""
 
 
 @dataclass(frozen=True)
@@ -192,7 +197,7 @@ class PadaiEnv(gym.Env):
         c, obs = self.config, self._obs
         prim = action_primitive(obs, action, self.end_conditions, c.smp)
         v_target, d_target = prim.v_target_mps, prim.d_target_m
-        s_before = obs.ego.s_m
+        s_before, t_before = obs.ego.s_m, obs.t_s
         ex = execute(self.sim, obs, prim, c.t_exec_s, self.mechanism)
         res = ex.result
         self._obs = res.observation
@@ -208,6 +213,7 @@ class PadaiEnv(gym.Env):
                                      / (self.speed_limit_mps * c.t_exec_s))
             if res.outcome is Outcome.SUCCESS:
                 terms['goal'] = c.reward.goal
+        terms['time'] = -c.reward.time_cost_per_s * (self._obs.t_s - t_before)
         reward = float(sum(terms.values()))
         terminated = res.outcome in (Outcome.SUCCESS, Outcome.COLLISION, Outcome.OFFROAD)
         truncated = res.outcome is Outcome.TIMEOUT

@@ -58,6 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='arrival bias of hidden agents towards the ego, falling to 0')
     p.add_argument('--curriculum-episodes', type=int, default=None,
                    help='episodes (per environment) over which the bias falls to 0')
+    p.add_argument('--time-cost', type=float, default=None,
+                   help='reward cost per second of driving (RewardConfig.time_cost_per_s)')
     g = p.add_argument_group('ablations (paper Sec. IV-D)')
     g.add_argument('--no-visible-region', action='store_true',
                    help='drop the visible-region polylines from the observation')
@@ -77,8 +79,11 @@ def env_config(args: argparse.Namespace):
                   use_visible_region=not args.no_visible_region)
     given = {'t_exec_s': args.t_exec, 'curriculum_start_bias': args.curriculum_start_bias,
              'curriculum_episodes': args.curriculum_episodes}
+    reward = base.reward
+    if args.time_cost is not None:
+        reward = replace(reward, time_cost_per_s=args.time_cost)
     return replace(base, scenario=args.scenario, modes=tuple(args.modes or ()),
-                   use_safety=not args.no_safety, observation=obs,
+                   use_safety=not args.no_safety, observation=obs, reward=reward,
                    **{k: v for k, v in given.items() if v is not None})
 
 

@@ -242,3 +242,18 @@ def test_bad_configs_are_refused():
         EnvConfig(curriculum_start_bias=2.0)
     with pytest.raises(ValueError, match='modes'):
         PadaiEnv(dataclasses.replace(EnvConfig(), modes=('nope',)))
+
+
+def test_time_cost_is_charged_per_second_on_every_step():
+    reward = RewardConfig(time_cost_per_s=0.1)
+    plain, costed = (PadaiEnv(EnvConfig(scenario='overtake', reward=r))
+                     for r in (RewardConfig(), reward))
+    a = np.array([0.3, 0.0], dtype=np.float32)
+    plain.reset(seed=3)
+    costed.reset(seed=3)
+    for _ in range(5):
+        _, r0, *_, i0 = plain.step(a)
+        _, r1, *_, i1 = costed.step(a)
+        assert i0['reward_terms']['time'] == 0.0
+        assert i1['reward_terms']['time'] == pytest.approx(-0.1 * 1.0)  # one 1 s step
+        assert r1 == pytest.approx(r0 - 0.1)
