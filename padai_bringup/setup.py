@@ -20,6 +20,10 @@ setup(
     description='Pad-AI bringup: stack orchestrator, Rerun visualisation, bag record and replay.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'viz_node = padai_bringup.viz_node:main',
+            'record_node = padai_bringup.record_node:main',
+            'replay_node = padai_bringup.replay_node:main',
+        ],
     },
 )

@@ -10,6 +10,7 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
   "msg/AgentArray.msg"
+  "msg/EgoState.msg"
   "msg/Occluder.msg"
   "msg/OccluderArray.msg"
   "msg/Lane.msg"

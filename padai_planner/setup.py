@@ -20,6 +20,10 @@ setup(
     description='Pad-AI perception and planning nodes: visibility, prediction and the planner.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'visibility_node = padai_planner.visibility_node:main',
+            'prediction_node = padai_planner.prediction_node:main',
+            'planner_node = padai_planner.planner_node:main',
+        ],
     },
 )

@@ -20,6 +20,8 @@ setup(
     description='Pad-AI simulator node: runs the core traffic simulator behind ROS 2 topics.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'sim_node = padai_sim.sim_node:main',
+        ],
     },
 )

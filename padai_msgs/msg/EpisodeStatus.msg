@@ -16,3 +16,7 @@ float64 sim_time_s
 uint8 outcome
 # Human-readable detail of the outcome (e.g. which agent was hit); empty while RUNNING.
 string reason
+# Why the ego trajectory given for this step was not followed (the ego braked in lane
+# instead), e.g. 'no trajectory' or 'trajectory time is not strictly increasing'; empty when
+# it was followed.
+string refused
