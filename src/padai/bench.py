@@ -58,7 +58,7 @@ def bench_scenario(scenario: Scenario, modes: tuple[str, ...], episodes: int) ->
                 plan_s += t1 - t0
                 agents.append(len(sim.traffic.active()))
                 # Time the visibility polygon alone on the same scene.
-                edges = sim._building_edges
+                edges = sim.perception.building_edges
                 foot = sim.traffic.footprints()
                 if len(foot):
                     edges = np.concatenate([edges, occluder_edges(list(foot))])

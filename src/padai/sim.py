@@ -15,17 +15,19 @@ and the same trajectories give a bit-identical run.
 from __future__ import annotations
 
 import enum
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from padai.geometry import box_corners_one, ccw, convex_overlap
+from padai.geometry import box_corners_one, convex_overlap
+from padai.perception import ObservedAgent, Perception, PerceptionConfig, WorldAgents
 from padai.road import Lane, Polyline, RoadMap, fillet
 from padai.scenario import Scenario, sample
 from padai.traffic import Traffic, spawn_agent
 from padai.trajectory import Trajectory, check_trajectory
-from padai.visibility import boxes_overlap, observed_mask, occluder_edges, visible_region
+
+__all__ = ['EgoState', 'EpisodeRecord', 'ObservedAgent', 'Observation', 'Outcome', 'SimConfig',
+           'Simulator', 'StepRecord', 'StepResult', 'build_road']
 
 
 class Outcome(enum.IntEnum):
@@ -57,23 +59,6 @@ class EgoState:
     a_mps2: float
     s_m: float  # arc length along the ego route [m]
     d_m: float  # lateral offset from the route, left positive [m]
-
-
-@dataclass(frozen=True)
-class ObservedAgent:
-    """An agent as the ego perceives it: last observed state and observed history."""
-
-    agent_id: int
-    agent_class: str
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    v_mps: float
-    a_mps2: float
-    length_m: float
-    width_m: float
-    history: np.ndarray  # [H, 5]: t_s, x_m, y_m, v_mps, yaw_rad at 0.1 s, oldest first
-    time_since_seen_s: float
 
 
 @dataclass(frozen=True)
@@ -136,11 +121,12 @@ class Simulator:
         self.scenario = scenario
         self.config = config
         self.road = build_road(scenario)
-        self.buildings = [ccw(np.array(b.polygon)) for b in scenario.buildings]
+        self.perception = Perception(
+            [np.array(b.polygon) for b in scenario.buildings], scenario.sensor.range_m,
+            PerceptionConfig(config.history_steps, config.memory_s, config.arc_tolerance_m))
+        self.buildings = self.perception.buildings
         # Axis-aligned boxes of the buildings [B, 2, 2], so most steps skip the polygon tests.
-        self._building_boxes = np.array(
-            [[b.min(axis=0), b.max(axis=0)] for b in self.buildings]).reshape(-1, 2, 2)
-        self._building_edges = occluder_edges(self.buildings)
+        self._building_boxes = self.perception.building_boxes
         self.record: EpisodeRecord | None = None
 
     # -- episode -------------------------------------------------------------------------------
@@ -168,8 +154,7 @@ class Simulator:
         xy = self.road.route_path.position(s0)
         yaw = float(self.road.route_path.heading(s0))
         self.ego = EgoState(0.0, float(xy[0]), float(xy[1]), yaw, v0, 0.0, s0, 0.0)
-        self._histories: dict[int, deque] = {}
-        self._last_seen: dict[int, tuple[float, tuple]] = {}
+        self.perception.reset()
         self.outcome, self.reason = Outcome.RUNNING, ''
         self.record = EpisodeRecord(sc.name, mode, seed)
         self.traffic.activate(self.t)
@@ -246,41 +231,23 @@ class Simulator:
         elif self.t >= self.scenario.timeout_s - 1e-9:
             self.outcome, self.reason = Outcome.TIMEOUT, f'timeout after {self.t:.1f} s'
 
-    def _observe(self, refused: str | None) -> Observation:
+    def world(self) -> WorldAgents:
+        """Ground truth of the active agents now, in `traffic.active()` order."""
         act = self.traffic.active()
-        foot = self.traffic.footprints()
-        edges = self._building_edges
-        if len(foot):
-            edges = np.concatenate([edges, occluder_edges(foot)])
-        origin = self.sensor_xy()
-        range_m = self.scenario.sensor.range_m
-        # Overlapping occluders need the (costlier) search for crossing edges; they are rare.
-        boxes = np.concatenate([self._building_boxes, np.stack(
-            [foot.min(axis=1), foot.max(axis=1)], axis=1)]) if len(foot) else self._building_boxes
-        overlap = boxes_overlap(boxes[:, 0], boxes[:, 1])
-        region = visible_region(origin, range_m, edges, self.config.arc_tolerance_m, overlap)
-        seen = observed_mask(region, foot, origin, range_m)
         states = np.array([[*pose, ag.v_mps, ag.spec.length_m, ag.spec.width_m]
                            for ag, pose in zip(act, self.traffic.poses)]).reshape(-1, 6)
-        for ag, st, s in zip(act, states, seen):
-            if s:
-                hist = self._histories.setdefault(
-                    ag.agent_id, deque(maxlen=self.config.history_steps))
-                hist.append((self.t, st[0], st[1], ag.v_mps, st[2]))
-                self._last_seen[ag.agent_id] = (self.t, (ag, st, ag.a_mps2))
-        observed = []
-        for agent_id, (t_seen, (ag, st, acc)) in sorted(self._last_seen.items()):
-            age = round(self.t - t_seen, 9)
-            if age > self.config.memory_s + 1e-9:
-                continue
-            observed.append(ObservedAgent(
-                agent_id, ag.spec.agent_class, float(st[0]), float(st[1]), float(st[2]),
-                float(self._histories[agent_id][-1][3]), float(acc), ag.spec.length_m,
-                ag.spec.width_m, np.array(self._histories[agent_id]), age))
+        return WorldAgents(np.array([ag.agent_id for ag in act], dtype=np.int64),
+                           tuple(ag.spec.agent_class for ag in act), states,
+                           np.array([ag.a_mps2 for ag in act], dtype=float),
+                           self.traffic.footprints())
+
+    def _observe(self, refused: str | None) -> Observation:
+        world = self.world()
+        origin = self.sensor_xy()
+        percept = self.perception.update(self.t, origin, world)
         self.record.steps.append(StepRecord(
-            self.t, self.ego, np.array([ag.agent_id for ag in act], dtype=np.int64), states,
-            seen, region, refused))
+            self.t, self.ego, world.ids, world.states, percept.seen, percept.region, refused))
         if self.outcome is not Outcome.RUNNING:
             self.record.outcome, self.record.reason = self.outcome, self.reason
-        return Observation(self.t, self.ego, origin, region, tuple(observed), self.road,
+        return Observation(self.t, self.ego, origin, percept.region, percept.agents, self.road,
                            self.scenario)
