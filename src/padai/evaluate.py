@@ -57,7 +57,7 @@ import numpy as np
 from padai.config import ConfigError, Reader, read_text
 from padai.planners import Planner, make_planner
 from padai.rollout import Summary, mean_speed, run_episode
-from padai.scenario import load_scenario
+from padai.scenario import Scenario, load_scenario
 from padai.sim import Outcome, Simulator
 
 SCHEMA_VERSION = 1
@@ -209,8 +209,18 @@ def evaluate(config: EvalConfig) -> dict:
     wall_s = time.perf_counter() - t0
     progress.close()
 
-    runs = [run for run, _ in results]
-    times = [np.asarray(t) for _, t in results]
+    return assemble_results(scenario, config, [run for run, _ in results],
+                            [t for _, t in results], workers, wall_s)
+
+
+def assemble_results(scenario: Scenario, config: EvalConfig, runs: list[dict],
+                     times_s: list[list[float]], workers: int, wall_s: float) -> dict:
+    """The results dict (schema above) of finished episodes, whoever ran them.
+
+    `runs` are the `runs` entries in episode order, `times_s[i]` the plan times [s] of run i,
+    `wall_s` [s] how long the whole evaluation took on `workers` workers.
+    """
+    times = [np.asarray(t, dtype=float) for t in times_s]
     per_mode = {}
     for mode in scenario.mode_names:
         idx = [i for i, run in enumerate(runs) if run['mode'] == mode]
