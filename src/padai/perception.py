@@ -22,6 +22,11 @@ from padai.geometry import ccw
 from padai.visibility import boxes_overlap, observed_mask, occluder_edges, visible_region
 
 
+def sensor_origin(x_m: float, y_m: float, yaw_rad: float, mount_x_m: float) -> np.ndarray:
+    """Where a sensor `mount_x_m` ahead of the vehicle's centre is [2]."""
+    return np.array([x_m + mount_x_m * np.cos(yaw_rad), y_m + mount_x_m * np.sin(yaw_rad)])
+
+
 @dataclass(frozen=True)
 class PerceptionConfig:
     """Sensor memory and the visible region's approximation."""

@@ -58,3 +58,39 @@ class ConstantVelocityPredictor:
                                   np.full_like(tau, a.yaw_rad), np.full_like(tau, a.v_mps),
                                   a.length_m, a.width_m))
         return out
+
+
+class GivenPredictor:
+    """Predictions made elsewhere (by the ROS prediction node, say), served for the instant
+    they were made for: `give(t_s, predictions)`, then `predict` at that instant returns them.
+
+    It refuses, with a ValueError that says why, to answer for another instant, for an agent it
+    has no prediction of, or on a horizon or period the given predictions do not have, so a
+    planner never runs on predictions of the wrong step.
+    """
+
+    name = 'given'
+
+    def __init__(self):
+        self.t_s: float | None = None
+        self.by_id: dict[int, Prediction] = {}
+
+    def give(self, t_s: float, predictions: list[Prediction]) -> None:
+        self.t_s = t_s
+        self.by_id = {p.agent_id: p for p in predictions}
+
+    def predict(self, agents: tuple[ObservedAgent, ...], now_s: float, horizon_s: float,
+                dt_s: float, observation: Observation | None = None) -> list[Prediction]:
+        if self.t_s is None or abs(now_s - self.t_s) > 1e-9:
+            raise ValueError(f'no predictions for t = {now_s:.3f} s (have t = {self.t_s})')
+        n = int(round(horizon_s / dt_s)) + 1
+        out = []
+        for a in agents:
+            p = self.by_id.get(a.agent_id)
+            if p is None:
+                raise ValueError(f'no prediction of agent {a.agent_id} at t = {now_s:.3f} s')
+            if len(p.t_s) != n or abs(p.t_s[1] - p.t_s[0] - dt_s) > 1e-6:
+                raise ValueError(f'prediction of agent {a.agent_id}: expected {n} points '
+                                 f'{dt_s} s apart (horizon {horizon_s} s), got {len(p.t_s)}')
+            out.append(p)
+        return out

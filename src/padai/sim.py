@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from padai.geometry import box_corners_one, convex_overlap
-from padai.perception import ObservedAgent, Perception, PerceptionConfig, WorldAgents
+from padai.perception import (ObservedAgent, Perception, PerceptionConfig, WorldAgents,
+                              sensor_origin)
 from padai.road import Lane, Polyline, RoadMap, fillet
 from padai.scenario import Scenario, sample
 from padai.traffic import Traffic, spawn_agent
@@ -203,8 +204,7 @@ class Simulator:
 
     def sensor_xy(self) -> np.ndarray:
         e = self.ego
-        m = self.scenario.sensor.mount_x_m
-        return np.array([e.x_m + m * np.cos(e.yaw_rad), e.y_m + m * np.sin(e.yaw_rad)])
+        return sensor_origin(e.x_m, e.y_m, e.yaw_rad, self.scenario.sensor.mount_x_m)
 
     def _judge(self) -> None:
         ego_box = self.ego_corners()

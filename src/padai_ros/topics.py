@@ -10,7 +10,7 @@ CLOCK = '/clock'  # rosgraph_msgs/Clock, sim time, published by the sim node
 
 # World (sim node)
 MAP = '/padai/map'  # padai_msgs/LaneMap, transient local
-STATIC_OCCLUDERS = '/padai/occluders/static'  # padai_msgs/OccluderArray (buildings), transient local
+STATIC_OCCLUDERS = '/padai/occluders/static'  # padai_msgs/OccluderArray: buildings; latched
 DYNAMIC_OCCLUDERS = '/padai/occluders/dynamic'  # padai_msgs/OccluderArray (vehicle footprints)
 AGENTS = '/padai/agents'  # padai_msgs/AgentArray: ground truth, every active agent
 EGO_STATE = '/padai/ego/state'  # padai_msgs/EgoState

@@ -51,9 +51,11 @@ from padai.trajectory import Trajectory
 LEARNED_PREDICTOR = Path('models/predictor.pt')  # relative to the working directory or the repo
 
 
-def make_predictor(spec: str) -> Predictor:
+def make_predictor(spec: str | Predictor) -> Predictor:
     """'constant_velocity', 'learned' (`LEARNED_PREDICTOR`; constant velocity with a warning
-    while it does not exist) or the path of a learned-predictor checkpoint."""
+    while it does not exist), the path of a learned-predictor checkpoint, or a predictor."""
+    if not isinstance(spec, str):
+        return spec
     if spec == 'constant_velocity':
         return ConstantVelocityPredictor()
     if spec == 'learned':
@@ -93,7 +95,7 @@ class PadaiPlanner:
 
     name = 'padai'
 
-    def __init__(self, checkpoint: str, predictor: str = 'constant_velocity',
+    def __init__(self, checkpoint: str, predictor: str | Predictor = 'constant_velocity',
                  backend: str = 'onnx'):
         # torch only now, so that registering the planner costs the other planners nothing.
         from padai.checkpoint import from_plain, load_checkpoint

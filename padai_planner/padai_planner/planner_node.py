@@ -1,0 +1,227 @@
+"""`planner_node`: a planner (Pad-AI, EMP, RSA or constant speed) behind ROS topics.
+
+For each step whose ego state, visible region, observed agents and episode status have arrived
+(and, for `planner:=padai` with `predictions:=topic`, the prediction node's predictions), builds
+the planner's observation, plans, and publishes the trajectory (stamped with the step's time:
+that is the answer lockstep waits for), the same as a `nav_msgs/Path`, a MarkerArray for RViz
+and the `Decision` debug message. Pad-AI: policy inference (onnxruntime), motion primitive and
+RSS gating by the safety interaction mechanism, on the predictions of the prediction node.
+
+Stale inputs: when the ego state of a step is newer than the newest perception by more than
+`stale_after_s` (simulation time), or its other inputs have not come `input_timeout_s` (wall)
+after it, the node publishes a stopping trajectory for that step rather than nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from pathlib import Path as FilePath
+
+from geometry_msgs.msg import Point
+from nav_msgs.msg import Path
+from padai_msgs import msg as pm
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from visualization_msgs.msg import Marker, MarkerArray
+
+import padai
+from padai.planners import make_planner
+from padai.planners.padai_planner import PadaiPlanner
+from padai.predictor import GivenPredictor
+from padai.sim import EgoState, Observation
+from padai.trajectory import Trajectory
+from padai_ros import qos, topics
+from padai_ros.convert import (ego_state_from_msg, nanoseconds, observed_agents_from_msg,
+                               path_msg, predictions_from_msg, seconds, stamp, stop_trajectory,
+                               trajectory_msg, visible_region_from_msg)
+from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
+                            spin_node)
+
+
+REPO = FilePath(padai.__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    planner: str = param('padai', 'padai | emp | rsa | constant_speed')
+    checkpoint: str = param('', "the policy for planner:=padai ('': the shipped one of the "
+                            "episode's scenario, models/<scenario>/policy.pt)")
+    backend: str = param('onnx', 'padai policy inference: onnx or torch')
+    predictions: str = param('topic', "padai's predictions: 'topic' (the prediction node) or a "
+                             'predictor run in this node (constant_velocity, learned, a path)')
+    stale_after_s: float = param(0.3, 'perception older than this (sim time) is stale [s]')
+    input_timeout_s: float = param(2.0, 'wall time to wait for the inputs of a step [s]')
+    frame_id: str = param('map', 'frame of the outputs')
+
+
+STOP_FIELDS = {'target_speed_mps': 0.0, 'target_lateral_offset_m': 0.0, 'num_candidates': 0,
+               'rss_verdict': pm.Decision.NOT_CHECKED, 'risky': True, 'trigger': ''}
+
+
+def decision_fields(planner, traj: Trajectory) -> dict:
+    """The content of the Decision message after `planner.plan` returned `traj` (also used by
+    tests on the in-process planner, so both sides describe a step the same way)."""
+    runner = getattr(planner, 'runner', None)
+    if isinstance(planner, PadaiPlanner) and runner is not None:
+        last = planner.decisions[-1]
+        return {'target_speed_mps': float(last.v_target_mps),
+                'target_lateral_offset_m': float(last.d_target_m), 'num_candidates': 1,
+                'rss_verdict': pm.Decision.SAFE if runner.verdict.safe else pm.Decision.UNSAFE,
+                'risky': bool(runner.risky), 'trigger': runner.reason}
+    return {'target_speed_mps': float(traj.v_mps[-1]), 'target_lateral_offset_m': 0.0,
+            'num_candidates': 1, 'rss_verdict': pm.Decision.NOT_CHECKED, 'risky': False,
+            'trigger': ''}
+
+
+class PlannerNode(Node):
+    def __init__(self):
+        super().__init__('planner')
+        self.p = declare_parameters(self, PlannerParams)
+        self.given = None
+        self.planners: dict[str, object] = {}  # by scenario (padai: its checkpoint)
+        self.planner = None
+        inputs = ['ego', 'region', 'agents', 'status']
+        if self.p.planner == 'padai' and self.p.predictions == 'topic':
+            self.given = GivenPredictor()
+            inputs.append('predictions')
+        self.inputs = StepInputs(tuple(inputs))
+        self.last_planned_ns = -1
+        self.newest_ego: tuple[int, float, pm.EgoState] | None = None  # ns, wall, msg
+        self.newest_perception_ns = -1
+        self.scenario = None
+        self.pub_traj = self.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
+        self.pub_path = self.create_publisher(Path, topics.PATH, qos.STEP)
+        self.pub_decision = self.create_publisher(pm.Decision, topics.DECISION, qos.STEP)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+        subs = [('ego', pm.EgoState, topics.EGO_STATE),
+                ('region', pm.VisibleRegion, topics.VISIBLE_REGION),
+                ('agents', pm.ObservedAgentArray, topics.OBSERVED_AGENTS),
+                ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)]
+        if self.given is not None:
+            subs.append(('predictions', pm.PredictionArray, topics.PREDICTIONS))
+        for name, kind, topic in subs:
+            self.create_subscription(kind, topic, guarded(self, topic, self.collector(name)),
+                                     qos.STEP)
+        self.create_timer(0.05, self.check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def make(self, scenario_name: str):
+        """The planner for an episode of this scenario (built once per scenario)."""
+        if scenario_name not in self.planners:
+            p = self.p
+            if p.planner == 'padai':
+                sc, _ = scenario_and_road(scenario_name)
+                ckpt = FilePath(p.checkpoint or f'models/{sc.name}/policy.pt')
+                if not ckpt.is_absolute() and not ckpt.exists():
+                    ckpt = REPO / ckpt  # the shipped models, wherever the node runs
+                predictor = self.given if self.given is not None else p.predictions
+                self.planners[scenario_name] = PadaiPlanner(str(ckpt), predictor, p.backend)
+            else:
+                self.planners[scenario_name] = make_planner(p.planner, p.checkpoint or None)
+            self.get_logger().info(f'planner {p.planner} ready for {scenario_name}')
+        return self.planners[scenario_name]
+
+    def collector(self, name: str):
+        def put(msg) -> None:
+            ns = nanoseconds(msg.header.stamp)
+            if name == 'ego':
+                self.newest_ego = (ns, time.monotonic(), msg)
+            elif name in ('region', 'agents'):
+                self.newest_perception_ns = max(self.newest_perception_ns, ns)
+            if ns <= self.last_planned_ns and name != 'status':
+                return  # answered already (a stop after a timeout); too late now
+            self.inputs.put(name, ns, msg)
+            got = self.inputs.complete(ns)
+            if got is not None and ns > self.last_planned_ns:
+                self.inputs.pop_through(ns)
+                self.plan(ns, got)
+        return put
+
+    def plan(self, ns: int, got: dict) -> None:
+        self.last_planned_ns = ns
+        t0 = time.perf_counter()
+        status = got['status']
+        if status.step == 0 or self.planner is None or status.scenario != self.scenario:
+            self.planner = self.make(status.scenario)
+            self.scenario = status.scenario
+            self.planner.reset(scenario_and_road(status.scenario)[0])
+        scenario, road = scenario_and_road(status.scenario)
+        t = seconds(status.header.stamp)
+        agents = observed_agents_from_msg(got['agents'])
+        origin, _, polygon = visible_region_from_msg(got['region'])
+        ego = ego_state_from_msg(got['ego'])
+        if self.given is not None:
+            sizes = {a.agent_id: (a.length_m, a.width_m) for a in agents}
+            self.given.give(t, predictions_from_msg(got['predictions'], sizes))
+        obs = Observation(t, ego, origin, polygon, agents, road, scenario)
+        try:
+            traj = self.planner.plan(obs)
+        except Exception as err:  # a planner failure must still answer the step
+            self.get_logger().error(f'planner {self.p.planner} failed at t = {t:.1f} s: '
+                                    f'{err!r}; stopping')
+            self.publish(t, self.stop(ego), STOP_FIELDS | {'trigger': 'planner failed'}, 0.0,
+                         polygon)
+            return
+        fields = decision_fields(self.planner, traj)
+        self.publish(t, traj, fields, time.perf_counter() - t0, polygon)
+
+    def check_stale(self) -> None:
+        if self.newest_ego is None:
+            return
+        ns, arrived, msg = self.newest_ego
+        if ns <= self.last_planned_ns:
+            return
+        late = ns - self.newest_perception_ns > self.p.stale_after_s * 1e9
+        waited = time.monotonic() - arrived > self.p.input_timeout_s
+        if not (late or waited):
+            return
+        self.last_planned_ns = ns
+        ego = ego_state_from_msg(msg)
+        why = (f'perception is {(ns - self.newest_perception_ns) / 1e9:.2f} s old' if late
+               else f'inputs incomplete after {self.p.input_timeout_s} s')
+        self.get_logger().warning(f'stale inputs at t = {ego.t_s:.1f} s ({why}): stopping')
+        self.publish(ego.t_s, self.stop(ego), STOP_FIELDS | {'trigger': 'stale inputs'}, 0.0,
+                     None)
+
+    def stop(self, ego: EgoState) -> Trajectory:
+        decel = 4.0
+        if self.scenario is not None:
+            decel = scenario_and_road(self.scenario)[0].ego.limits.fallback_decel_mps2
+        return stop_trajectory(ego, decel)
+
+    def publish(self, t: float, traj: Trajectory, fields: dict, compute_s: float,
+                polygon) -> None:
+        f = self.p.frame_id
+        self.pub_traj.publish(trajectory_msg(traj, t, f))
+        self.pub_path.publish(path_msg(traj, t, f))
+        d = pm.Decision(planner=self.p.planner, compute_time_s=compute_s, **fields)
+        d.header.stamp, d.header.frame_id = stamp(t), f
+        self.pub_decision.publish(d)
+        self.pub_markers.publish(markers(t, traj, polygon, f))
+
+
+def markers(t: float, traj: Trajectory, polygon, frame_id: str) -> MarkerArray:
+    """The trajectory (green) and the visible region (grey) as line strips for RViz."""
+    out = MarkerArray()
+    strips = [('trajectory', list(zip(traj.x_m, traj.y_m)), (0.1, 0.8, 0.2))]
+    if polygon is not None:
+        strips.append(('visible_region', [*map(tuple, polygon), tuple(polygon[0])],
+                       (0.6, 0.6, 0.6)))
+    for k, (ns, pts, (r, g, b)) in enumerate(strips):
+        m = Marker(ns=ns, id=k, type=Marker.LINE_STRIP, action=Marker.ADD)
+        m.header.stamp, m.header.frame_id = stamp(t), frame_id
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.2
+        m.color.r, m.color.g, m.color.b, m.color.a = r, g, b, 1.0
+        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in pts]
+        out.markers.append(m)
+    return out
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(PlannerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

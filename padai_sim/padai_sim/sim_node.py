@@ -1,0 +1,174 @@
+"""`sim_node`: one scenario episode of the Pad-AI simulator behind ROS topics.
+
+    python -m padai_sim.sim_node --ros-args -p scenario:=crossroad -p lockstep:=true
+
+Publishes, for every simulation step (all stamped with the step's simulation time): /clock,
+the ego state, the ground-truth agents, the vehicles' footprints (dynamic occluders) and the
+episode status; once per episode the lane map and the buildings (latched). Follows the ego
+trajectory of any publisher: `padai_msgs/Trajectory` on `trajectory` or `nav_msgs/Path` with
+per-pose stamps on `path` (see `padai_ros.topics`; remap either). `reset_episode` starts an
+episode (scenario, mode, seed), as does `autostart` at start-up.
+
+Lockstep (default): after publishing step k the sim waits for a trajectory stamped with step k's
+time, then advances; so a ROS run makes the same decisions as an in-process run. If none comes
+within `lockstep_timeout_s` of wall time, the ego brakes for that step (and a warning says so).
+Real time: the sim advances at `rate_hz` of wall time on the newest trajectory; one older than
+`stale_after_s` (simulation time) is not followed and the ego brakes in lane.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from nav_msgs.msg import Path
+from padai_msgs import msg as pm
+from padai_msgs.srv import ResetEpisode
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from padai.sim import Outcome, Simulator
+from padai.trajectory import Trajectory
+from padai_ros import qos, topics
+from padai_ros.convert import (OUTCOME_CODES, agents_msg, ego_state_msg, lane_map_msg,
+                               nanoseconds, occluders_msg, stamp, trajectory_from_msg,
+                               trajectory_from_path)
+from padai_ros.node import declare_parameters, guarded, param, scenario_and_road, spin_node
+
+
+@dataclass(frozen=True)
+class SimParams:
+    scenario: str = param('t_intersection', 'shipped scenario name or path to a YAML file')
+    mode: str = param('', "mode of the autostarted episode ('': drawn from the seed)")
+    seed: int = param(0, 'seed of the autostarted episode')
+    autostart: bool = param(False, 'start an episode at start-up (else wait for reset_episode)')
+    lockstep: bool = param(True, 'advance only when the trajectory for the current step came')
+    lockstep_timeout_s: float = param(10.0, 'lockstep: wall time to wait for a trajectory '
+                                      'before braking for the step [s]')
+    rate_hz: float = param(10.0, 'real time: steps per second of wall time')
+    stale_after_s: float = param(0.3, 'real time: a trajectory older than this (sim time) is '
+                                 'not followed; the ego brakes in lane [s]')
+    frame_id: str = param('map', 'frame of every pose')
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__('sim')
+        self.p = declare_parameters(self, SimParams)
+        if self.p.rate_hz <= 0.0:
+            raise ValueError(f'rate_hz: expected > 0, got {self.p.rate_hz}')
+        self.sim: Simulator | None = None
+        self.trajectory: tuple[int, Trajectory] | None = None  # (stamp ns, newest received)
+        self.waiting_since = 0.0  # wall time the current step was published (lockstep)
+        pub = self.create_publisher
+        self.pub_clock = pub(ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.pub_map = pub(pm.LaneMap, topics.MAP, qos.LATCHED)
+        self.pub_static = pub(pm.OccluderArray, topics.STATIC_OCCLUDERS, qos.LATCHED)
+        self.pub_dynamic = pub(pm.OccluderArray, topics.DYNAMIC_OCCLUDERS, qos.STEP)
+        self.pub_agents = pub(pm.AgentArray, topics.AGENTS, qos.STEP)
+        self.pub_ego = pub(pm.EgoState, topics.EGO_STATE, qos.STEP)
+        self.pub_status = pub(pm.EpisodeStatus, topics.EPISODE_STATUS, qos.STEP)
+        self.create_subscription(pm.Trajectory, topics.TRAJECTORY, guarded(
+            self, topics.TRAJECTORY, self.on_trajectory), qos.STEP)
+        self.create_subscription(Path, topics.EXTERNAL_PATH, guarded(
+            self, topics.EXTERNAL_PATH, self.on_path), qos.STEP)
+        self.create_service(ResetEpisode, topics.RESET_EPISODE, self.on_reset)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.p.lockstep:
+            self.create_timer(0.05, self.check_lockstep_timeout, clock=wall)
+        else:
+            self.create_timer(1.0 / self.p.rate_hz, self.tick, clock=wall)
+        if self.p.autostart:
+            self.start(self.p.scenario, self.p.mode or None, self.p.seed)
+
+    # -- episodes ------------------------------------------------------------------------------
+    def start(self, scenario: str, mode: str | None, seed: int) -> None:
+        sc, _ = scenario_and_road(scenario)
+        if self.sim is None or self.sim.scenario is not sc:
+            self.sim = Simulator(sc)
+            self.pub_map.publish(lane_map_msg(self.sim.road, self.p.frame_id))
+            self.pub_static.publish(occluders_msg(
+                0.0, self.sim.buildings, [b.building_id for b in sc.buildings],
+                pm.Occluder.STATIC_BUILDING, self.p.frame_id))
+        self.scenario_name = scenario
+        self.sim.reset(mode, seed)
+        self.trajectory = None
+        self.get_logger().info(f'episode {sc.name}/{self.sim.mode} seed {seed}')
+        self.publish_step(refused=None)
+
+    def on_reset(self, request: ResetEpisode.Request,
+                 response: ResetEpisode.Response) -> ResetEpisode.Response:
+        try:
+            self.start(request.scenario or self.p.scenario, request.mode or None,
+                       int(request.seed))
+        except (ValueError, OSError) as err:  # ConfigError is a ValueError
+            response.success, response.message = False, str(err)
+            return response
+        response.success = True
+        response.message = f'{self.sim.scenario.name}/{self.sim.mode} seed {self.sim.seed}'
+        return response
+
+    @property
+    def running(self) -> bool:
+        return self.sim is not None and self.sim.outcome is Outcome.RUNNING
+
+    def advance(self, traj: Trajectory | None) -> None:
+        res = self.sim.step(traj)
+        self.publish_step(res.refused)
+
+    def publish_step(self, refused: str | None) -> None:
+        sim, f = self.sim, self.p.frame_id
+        t = sim.t
+        st = stamp(t)
+        self.pub_clock.publish(ClockMsg(clock=st))
+        world = sim.world()
+        sc = sim.scenario
+        self.pub_ego.publish(ego_state_msg(sim.ego, sc.ego.length_m, sc.ego.width_m, f))
+        self.pub_agents.publish(agents_msg(t, world, f))
+        self.pub_dynamic.publish(occluders_msg(t, world.footprints, world.ids.tolist(),
+                                               pm.Occluder.DYNAMIC_VEHICLE, f))
+        status = pm.EpisodeStatus(scenario=self.scenario_name, mode=sim.mode, seed=sim.seed,
+                                  step=sim.step_index, sim_time_s=t,
+                                  outcome=OUTCOME_CODES[sim.outcome], reason=sim.reason,
+                                  refused=refused or '')
+        status.header.stamp, status.header.frame_id = st, f
+        self.pub_status.publish(status)
+        self.waiting_since = time.monotonic()
+
+    # -- the ego's command ---------------------------------------------------------------------
+    def on_trajectory(self, msg: pm.Trajectory) -> None:
+        self.take(nanoseconds(msg.header.stamp), trajectory_from_msg(msg))
+
+    def on_path(self, msg: Path) -> None:
+        self.take(nanoseconds(msg.header.stamp), trajectory_from_path(msg))
+
+    def take(self, stamp_ns: int, traj: Trajectory) -> None:
+        self.trajectory = (stamp_ns, traj)
+        if self.p.lockstep and self.running and stamp_ns == nanoseconds(stamp(self.sim.t)):
+            self.advance(traj)
+
+    def check_lockstep_timeout(self) -> None:
+        if self.running and time.monotonic() - self.waiting_since > self.p.lockstep_timeout_s:
+            self.get_logger().warning(
+                f'no trajectory for t = {self.sim.t:.1f} s within {self.p.lockstep_timeout_s} '
+                f's (lockstep_timeout_s); the ego brakes for this step')
+            self.advance(None)
+
+    def tick(self) -> None:
+        if not self.running:
+            return
+        traj = None
+        if self.trajectory is not None:
+            stamp_ns, newest = self.trajectory
+            if nanoseconds(stamp(self.sim.t)) - stamp_ns <= self.p.stale_after_s * 1e9:
+                traj = newest
+        self.advance(traj)
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(SimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

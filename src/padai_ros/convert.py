@@ -1,0 +1,396 @@
+"""Message <-> core conversions, and the checks that turn a malformed message into a clear error.
+
+Every `*_from_msg` raises `BadMessage` naming the field and what was expected; nodes catch it,
+log a warning and drop the message (see `padai_ros.node.guarded`).
+
+Exactness: the lockstep run must reach the decisions the in-process run reaches, so the
+conversions lose nothing they can keep. Floats travel as float64. Times travel as integer
+nanoseconds, which is exact for the simulator's clock (a multiple of 0.1 s rounded to 1e-9,
+see `Simulator.step`). Headings travel as quaternions: `yaw_quaternion` nudges the quaternion
+by at most one unit in the last place so that `quaternion_yaw` gives back the very same float
+(checked on 200,000 random headings); a heading outside [-pi, pi] comes back wrapped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from nav_msgs.msg import Path
+from padai_msgs import msg as pm
+
+from padai.perception import ObservedAgent, WorldAgents
+from padai.predictor import Prediction
+from padai.road import RoadMap
+from padai.sim import EgoState, Outcome
+from padai.trajectory import Trajectory
+
+CLASS_CODES = {'car': pm.AgentState.CAR, 'truck': pm.AgentState.TRUCK}
+CLASS_NAMES = {code: name for name, code in CLASS_CODES.items()}
+OUTCOME_CODES = {Outcome.RUNNING: pm.EpisodeStatus.RUNNING,
+                 Outcome.SUCCESS: pm.EpisodeStatus.SUCCESS,
+                 Outcome.COLLISION: pm.EpisodeStatus.COLLISION,
+                 Outcome.TIMEOUT: pm.EpisodeStatus.TIMEOUT,
+                 Outcome.OFFROAD: pm.EpisodeStatus.OFFROAD}
+OUTCOMES = {code: outcome for outcome, code in OUTCOME_CODES.items()}
+
+
+class BadMessage(ValueError):
+    """A message a node cannot use; the text names the field and what was expected."""
+
+
+# -- time and heading ------------------------------------------------------------------------
+
+def stamp(t_s: float) -> Time:
+    """Simulation time [s] as a ROS time (integer nanoseconds)."""
+    ns = int(round(t_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def nanoseconds(t: Time | Duration) -> int:
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def seconds(t: Time | Duration) -> float:
+    """A ROS time or duration in seconds; exact for times made by `stamp`."""
+    return nanoseconds(t) / 1e9
+
+
+def duration(dt_s: float) -> Duration:
+    ns = int(round(dt_s * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def quaternion_yaw(q: Quaternion) -> float:
+    """The heading [rad] of a rotation about z (x and y components are ignored)."""
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """A rotation about z by `yaw`, chosen so that `quaternion_yaw` returns `yaw` exactly."""
+    z, w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    if 2.0 * math.atan2(z, w) != yaw:
+        for nudged in (math.nextafter(z, math.inf), math.nextafter(z, -math.inf)):
+            if 2.0 * math.atan2(nudged, w) == yaw:
+                z = nudged
+                break
+    return Quaternion(x=0.0, y=0.0, z=z, w=w)
+
+
+def pose(x: float, y: float, yaw: float) -> Pose:
+    return Pose(position=Point(x=float(x), y=float(y), z=0.0), orientation=yaw_quaternion(yaw))
+
+
+def _finite(field: str, *values: float) -> None:
+    if not all(math.isfinite(v) for v in values):
+        raise BadMessage(f'{field}: expected finite numbers, got {values}')
+
+
+def _pose_xy_yaw(p: Pose, field: str) -> tuple[float, float, float]:
+    x, y = p.position.x, p.position.y
+    q = p.orientation
+    _finite(field, x, y, q.z, q.w)
+    if q.z == 0.0 and q.w == 0.0:
+        raise BadMessage(f'{field}.orientation: expected a rotation, got a zero quaternion')
+    return x, y, quaternion_yaw(q)
+
+
+# -- ego and ground truth --------------------------------------------------------------------
+
+def ego_state_msg(ego: EgoState, length_m: float, width_m: float,
+                  frame_id: str = 'map') -> pm.EgoState:
+    m = pm.EgoState()
+    m.header.stamp, m.header.frame_id = stamp(ego.t_s), frame_id
+    m.pose = pose(ego.x_m, ego.y_m, ego.yaw_rad)
+    m.speed_mps, m.acceleration_mps2 = float(ego.v_mps), float(ego.a_mps2)
+    m.route_s_m, m.route_d_m = float(ego.s_m), float(ego.d_m)
+    m.length_m, m.width_m = float(length_m), float(width_m)
+    return m
+
+
+def ego_state_from_msg(m: pm.EgoState) -> EgoState:
+    x, y, yaw = _pose_xy_yaw(m.pose, 'pose')
+    _finite('speed_mps/acceleration_mps2/route_s_m/route_d_m', m.speed_mps,
+            m.acceleration_mps2, m.route_s_m, m.route_d_m)
+    return EgoState(seconds(m.header.stamp), x, y, yaw, m.speed_mps, m.acceleration_mps2,
+                    m.route_s_m, m.route_d_m)
+
+
+def _agent_state(agent_id: int, cls: str, st: np.ndarray, accel: float) -> pm.AgentState:
+    a = pm.AgentState()
+    a.id, a.agent_class = int(agent_id), CLASS_CODES[cls]
+    a.pose = pose(st[0], st[1], st[2])
+    a.speed_mps, a.acceleration_mps2 = float(st[3]), float(accel)
+    a.length_m, a.width_m = float(st[4]), float(st[5])
+    return a
+
+
+def _agent_row(a: pm.AgentState, field: str) -> list[float]:
+    if a.agent_class not in CLASS_NAMES:
+        raise BadMessage(f'{field}.agent_class: expected one of {sorted(CLASS_NAMES)}, got '
+                         f'{a.agent_class}')
+    x, y, yaw = _pose_xy_yaw(a.pose, f'{field}.pose')
+    _finite(f'{field} speed/size', a.speed_mps, a.acceleration_mps2, a.length_m, a.width_m)
+    if a.length_m <= 0.0 or a.width_m <= 0.0:
+        raise BadMessage(f'{field}: expected a positive length_m and width_m, got '
+                         f'{a.length_m}, {a.width_m}')
+    return [x, y, yaw, a.speed_mps, a.length_m, a.width_m]
+
+
+def agents_msg(t_s: float, world: WorldAgents, frame_id: str = 'map') -> pm.AgentArray:
+    m = pm.AgentArray()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    m.agents = [_agent_state(i, c, st, a) for i, c, st, a in
+                zip(world.ids.tolist(), world.classes, world.states, world.accel.tolist())]
+    return m
+
+
+def agents_from_msg(m: pm.AgentArray, footprints: dict[int, np.ndarray]) -> WorldAgents:
+    """The ground truth of an AgentArray; `footprints` by agent id (the dynamic occluders of
+    the same step, see `occluders_from_msg`)."""
+    if not m.agents:
+        return WorldAgents.empty()
+    rows = [_agent_row(a, f'agents[{k}]') for k, a in enumerate(m.agents)]
+    ids = [a.id for a in m.agents]
+    missing = [i for i in ids if i not in footprints]
+    if missing:
+        raise BadMessage(f'agents: no dynamic occluder (footprint) for agent ids {missing}')
+    return WorldAgents(np.array(ids, dtype=np.int64),
+                       tuple(CLASS_NAMES[a.agent_class] for a in m.agents), np.array(rows),
+                       np.array([a.acceleration_mps2 for a in m.agents], dtype=float),
+                       np.stack([footprints[i] for i in ids]))
+
+
+def occluders_msg(t_s: float, polygons: Sequence[np.ndarray], ids: Sequence[int], kind: int,
+                  frame_id: str = 'map') -> pm.OccluderArray:
+    m = pm.OccluderArray()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    for i, poly in zip(ids, polygons):
+        o = pm.Occluder(id=int(i), kind=kind)
+        o.polygon = [Point(x=float(x), y=float(y), z=0.0) for x, y in np.asarray(poly)]
+        m.occluders.append(o)
+    return m
+
+
+def occluders_from_msg(m: pm.OccluderArray) -> dict[int, np.ndarray]:
+    """Polygons [K, 2] by occluder id."""
+    out = {}
+    for k, o in enumerate(m.occluders):
+        poly = np.array([[p.x, p.y] for p in o.polygon], dtype=float).reshape(-1, 2)
+        if len(poly) < 3:
+            raise BadMessage(f'occluders[{k}].polygon: expected at least 3 points, got '
+                             f'{len(poly)}')
+        if not np.isfinite(poly).all():
+            raise BadMessage(f'occluders[{k}].polygon: expected finite coordinates')
+        out[int(o.id)] = poly
+    return out
+
+
+def lane_map_msg(road: RoadMap, frame_id: str = 'map') -> pm.LaneMap:
+    m = pm.LaneMap()
+    m.header.frame_id = frame_id
+    for lane in road.lanes.values():
+        ln = pm.Lane(id=lane.lane_id, width_m=float(lane.width_m),
+                     speed_limit_mps=float(lane.speed_limit_mps),
+                     successors=list(lane.successors))
+        ln.centerline = [Point(x=float(x), y=float(y), z=0.0) for x, y in lane.path.xy]
+        m.lanes.append(ln)
+    m.ego_route = list(road.ego_route)
+    return m
+
+
+def lane_map_from_msg(m: pm.LaneMap) -> dict[str, np.ndarray]:
+    """Lane centerlines [K, 2] by lane id (for drawing; planners use the scenario's map)."""
+    out = {}
+    for k, ln in enumerate(m.lanes):
+        xy = np.array([[p.x, p.y] for p in ln.centerline], dtype=float).reshape(-1, 2)
+        if len(xy) < 2 or not np.isfinite(xy).all():
+            raise BadMessage(f'lanes[{k}].centerline: expected at least 2 finite points')
+        out[ln.id] = xy
+    return out
+
+
+# -- perception ------------------------------------------------------------------------------
+
+def visible_region_msg(t_s: float, origin: np.ndarray, range_m: float, polygon: np.ndarray,
+                       frame_id: str = 'map') -> pm.VisibleRegion:
+    m = pm.VisibleRegion()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    m.sensor_origin = Point(x=float(origin[0]), y=float(origin[1]), z=0.0)
+    m.range_m = float(range_m)
+    m.polygon = [Point(x=float(x), y=float(y), z=0.0) for x, y in polygon]
+    return m
+
+
+def visible_region_from_msg(m: pm.VisibleRegion) -> tuple[np.ndarray, float, np.ndarray]:
+    """(sensor origin [2], range [m], polygon [K, 2])."""
+    origin = np.array([m.sensor_origin.x, m.sensor_origin.y])
+    poly = np.array([[p.x, p.y] for p in m.polygon], dtype=float).reshape(-1, 2)
+    if len(poly) < 3:
+        raise BadMessage(f'polygon: expected at least 3 points, got {len(poly)}')
+    if not (np.isfinite(poly).all() and np.isfinite(origin).all()):
+        raise BadMessage('polygon/sensor_origin: expected finite coordinates')
+    return origin, float(m.range_m), poly
+
+
+def observed_agents_msg(t_s: float, agents: Sequence[ObservedAgent],
+                        frame_id: str = 'map') -> pm.ObservedAgentArray:
+    m = pm.ObservedAgentArray()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    for a in agents:
+        o = pm.ObservedAgent()
+        o.state = _agent_state(a.agent_id, a.agent_class, np.array(
+            [a.x_m, a.y_m, a.yaw_rad, a.v_mps, a.length_m, a.width_m]), a.a_mps2)
+        for t, x, y, v, yaw in a.history:
+            h = pm.AgentState(id=int(a.agent_id), agent_class=CLASS_CODES[a.agent_class])
+            h.pose = pose(x, y, yaw)
+            h.speed_mps, h.length_m, h.width_m = float(v), float(a.length_m), float(a.width_m)
+            o.history.append(h)
+        o.history_time_s = [float(t) for t in a.history[:, 0]]
+        o.time_since_seen_s = float(a.time_since_seen_s)
+        m.agents.append(o)
+    return m
+
+
+def observed_agents_from_msg(m: pm.ObservedAgentArray) -> tuple[ObservedAgent, ...]:
+    out = []
+    for k, o in enumerate(m.agents):
+        field = f'agents[{k}]'
+        row = _agent_row(o.state, f'{field}.state')
+        times = np.asarray(o.history_time_s, dtype=float)
+        if len(times) != len(o.history) or len(times) == 0:
+            raise BadMessage(f'{field}.history_time_s: expected one time per history entry '
+                             f'(at least one), got {len(times)} for {len(o.history)}')
+        if (np.diff(times) <= 0.0).any() or not np.isfinite(times).all():
+            raise BadMessage(f'{field}.history_time_s: expected strictly increasing finite '
+                             f'times (oldest first)')
+        hist = []
+        for j, (t, h) in enumerate(zip(times.tolist(), o.history)):
+            x, y, yaw = _pose_xy_yaw(h.pose, f'{field}.history[{j}].pose')
+            _finite(f'{field}.history[{j}].speed_mps', h.speed_mps)
+            hist.append((t, x, y, h.speed_mps, yaw))
+        _finite(f'{field}.time_since_seen_s', o.time_since_seen_s)
+        out.append(ObservedAgent(int(o.state.id), CLASS_NAMES[o.state.agent_class], row[0],
+                                 row[1], row[2], row[3], float(o.state.acceleration_mps2),
+                                 row[4], row[5], np.array(hist), float(o.time_since_seen_s)))
+    return tuple(out)
+
+
+def predictions_msg(t_s: float, predictions: Sequence[Prediction],
+                    frame_id: str = 'map') -> pm.PredictionArray:
+    m = pm.PredictionArray()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    for p in predictions:
+        pt = pm.PredictedTrajectory(agent_id=int(p.agent_id), probability=float(p.probability))
+        pt.points = _points(p.t_s - t_s, p.x_m, p.y_m, p.yaw_rad, p.v_mps,
+                            np.zeros_like(p.v_mps))
+        m.predictions.append(pt)
+    return m
+
+
+def predictions_from_msg(m: pm.PredictionArray,
+                         sizes: dict[int, tuple[float, float]]) -> list[Prediction]:
+    """Predictions of a PredictionArray; `sizes` (length, width) by agent id come from the
+    observed agents of the same step."""
+    t0 = seconds(m.header.stamp)
+    out = []
+    for k, p in enumerate(m.predictions):
+        if p.agent_id not in sizes:
+            raise BadMessage(f'predictions[{k}].agent_id: {p.agent_id} is not an observed agent')
+        t, x, y, yaw, v, _ = _arrays(p.points, f'predictions[{k}].points', t0)
+        out.append(Prediction(int(p.agent_id), t, x, y, yaw, v, *sizes[p.agent_id],
+                              probability=float(p.probability)))
+    return out
+
+
+# -- trajectories ----------------------------------------------------------------------------
+
+def _points(tau: np.ndarray, x, y, yaw, v, a) -> list[pm.TrajectoryPoint]:
+    pts = []
+    for k in range(len(tau)):
+        pt = pm.TrajectoryPoint()
+        pt.time_from_start = duration(float(tau[k]))
+        pt.pose = pose(x[k], y[k], yaw[k])
+        pt.longitudinal_velocity_mps = float(v[k])
+        pt.acceleration_mps2 = float(a[k])
+        pts.append(pt)
+    return pts
+
+
+def _arrays(points, field: str, t0: float) -> tuple[np.ndarray, ...]:
+    if len(points) < 2:
+        raise BadMessage(f'{field}: expected at least 2 points, got {len(points)}')
+    rows = []
+    for k, pt in enumerate(points):
+        x, y, yaw = _pose_xy_yaw(pt.pose, f'{field}[{k}].pose')
+        _finite(f'{field}[{k}] velocity/acceleration', pt.longitudinal_velocity_mps,
+                pt.acceleration_mps2)
+        rows.append((nanoseconds(pt.time_from_start), x, y, yaw, pt.longitudinal_velocity_mps,
+                     pt.acceleration_mps2))
+    arr = np.array(rows, dtype=float)
+    ns = np.array([r[0] for r in rows], dtype=np.int64)
+    if (np.diff(ns) <= 0).any():
+        raise BadMessage(f'{field}: expected strictly increasing time_from_start')
+    t = (nanoseconds(stamp(t0)) + ns) / 1e9
+    return t, arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], arr[:, 5]
+
+
+def trajectory_msg(traj: Trajectory, t_s: float, frame_id: str = 'map') -> pm.Trajectory:
+    """A trajectory stamped `t_s` (the step it answers); points timed from there."""
+    m = pm.Trajectory()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    m.points = _points(traj.t_s - t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps,
+                       traj.a_mps2)
+    return m
+
+
+def trajectory_from_msg(m: pm.Trajectory) -> Trajectory:
+    return Trajectory(*_arrays(m.points, 'points', seconds(m.header.stamp)))
+
+
+def path_msg(traj: Trajectory, t_s: float, frame_id: str = 'map') -> Path:
+    """The trajectory as a nav_msgs/Path whose poses carry their own (absolute) stamps."""
+    m = Path()
+    m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+    for k in range(len(traj)):
+        ps = PoseStamped()
+        ps.header.stamp, ps.header.frame_id = stamp(float(traj.t_s[k])), frame_id
+        ps.pose = pose(traj.x_m[k], traj.y_m[k], traj.yaw_rad[k])
+        m.poses.append(ps)
+    return m
+
+
+def trajectory_from_path(m: Path) -> Trajectory:
+    """A nav_msgs/Path with per-pose stamps (absolute time) as a trajectory: speed from the
+    distance between consecutive poses over their time step (the last repeats the one before),
+    acceleration from the speeds."""
+    n = len(m.poses)
+    if n < 2:
+        raise BadMessage(f'poses: expected at least 2 stamped poses, got {n}')
+    ns = np.array([nanoseconds(p.header.stamp) for p in m.poses], dtype=np.int64)
+    if (np.diff(ns) <= 0).any():
+        raise BadMessage('poses[].header.stamp: expected strictly increasing stamps (each pose '
+                         'stamped with the time the ego should be there)')
+    xyz = np.array([_pose_xy_yaw(p.pose, f'poses[{k}].pose') for k, p in enumerate(m.poses)])
+    t = ns / 1e9
+    dt = np.diff(t)
+    v_seg = np.hypot(np.diff(xyz[:, 0]), np.diff(xyz[:, 1])) / dt
+    v = np.append(v_seg, v_seg[-1])
+    a = np.append(np.diff(v) / dt, 0.0)
+    return Trajectory(t, xyz[:, 0], xyz[:, 1], xyz[:, 2], v, a)
+
+
+def stop_trajectory(ego: EgoState, decel_mps2: float, dt_s: float = 0.1,
+                    horizon_s: float = 3.0) -> Trajectory:
+    """Braking along the current heading at `decel_mps2` to a stop (then standing)."""
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    t_stop = ego.v_mps / decel_mps2 if decel_mps2 > 0 else 0.0
+    tc = np.minimum(tau, t_stop)
+    dist = ego.v_mps * tc - 0.5 * decel_mps2 * tc ** 2
+    v = np.maximum(ego.v_mps - decel_mps2 * tau, 0.0)
+    c, s = math.cos(ego.yaw_rad), math.sin(ego.yaw_rad)
+    return Trajectory(ego.t_s + tau, ego.x_m + c * dist, ego.y_m + s * dist,
+                      np.full_like(tau, ego.yaw_rad), v, np.where(tau < t_stop, -decel_mps2, 0.0))
