@@ -76,8 +76,8 @@ def decision_fields(planner, traj: Trajectory) -> dict:
 
 
 class PlannerNode(Node):
-    def __init__(self):
-        super().__init__('planner')
+    def __init__(self, **node_options):
+        super().__init__('planner', **node_options)
         self.p = declare_parameters(self, PlannerParams)
         self.given = None
         self.planners: dict[str, object] = {}  # by scenario (padai: its checkpoint)

@@ -38,8 +38,8 @@ class PredictionParams:
 class PredictionNode(Node):
     INPUTS = ('agents', 'region', 'ego', 'status')
 
-    def __init__(self):
-        super().__init__('prediction')
+    def __init__(self, **node_options):
+        super().__init__('prediction', **node_options)
         self.p = declare_parameters(self, PredictionParams)
         self.predictor = make_predictor(self.p.predictor)
         self.inputs = StepInputs(self.INPUTS)

@@ -38,8 +38,8 @@ class VisibilityParams:
 class VisibilityNode(Node):
     INPUTS = ('ego', 'agents', 'footprints', 'status')
 
-    def __init__(self):
-        super().__init__('visibility')
+    def __init__(self, **node_options):
+        super().__init__('visibility', **node_options)
         self.p = declare_parameters(self, VisibilityParams)
         self.config = PerceptionConfig(self.p.history_steps, self.p.memory_s,
                                        self.p.arc_tolerance_m)

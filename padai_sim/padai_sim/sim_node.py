@@ -53,8 +53,8 @@ class SimParams:
 
 
 class SimNode(Node):
-    def __init__(self):
-        super().__init__('sim')
+    def __init__(self, **node_options):
+        super().__init__('sim', **node_options)
         self.p = declare_parameters(self, SimParams)
         if self.p.rate_hz <= 0.0:
             raise ValueError(f'rate_hz: expected > 0, got {self.p.rate_hz}')

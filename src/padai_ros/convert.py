@@ -8,7 +8,8 @@ conversions lose nothing they can keep. Floats travel as float64. Times travel a
 nanoseconds, which is exact for the simulator's clock (a multiple of 0.1 s rounded to 1e-9,
 see `Simulator.step`). Headings travel as quaternions: `yaw_quaternion` nudges the quaternion
 by at most one unit in the last place so that `quaternion_yaw` gives back the very same float
-(checked on 200,000 random headings); a heading outside [-pi, pi] comes back wrapped.
+(a property test checks it); a heading outside [-pi, pi] comes back wrapped, a subnormal
+one (below 1e-300 rad) as 0.
 """
 
 from __future__ import annotations

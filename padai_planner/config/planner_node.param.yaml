@@ -1,0 +1,20 @@
+# Parameters of padai_planner/planner_node (defaults; the descriptions are the node's own).
+# Use: python -m padai_planner.planner_node --ros-args --params-file padai_planner/config/planner_node.param.yaml
+planner:
+  ros__parameters:
+    # padai | emp | rsa | constant_speed
+    planner: 'padai'
+    # the policy for planner:=padai ('': the shipped one of the episode's scenario,
+    # models/<scenario>/policy.pt)
+    checkpoint: ''
+    # padai policy inference: onnx or torch
+    backend: 'onnx'
+    # padai's predictions: 'topic' (the prediction node) or a predictor run in this node
+    # (constant_velocity, learned, a path)
+    predictions: 'topic'
+    # perception older than this (sim time) is stale [s]
+    stale_after_s: 0.3
+    # wall time to wait for the inputs of a step [s]
+    input_timeout_s: 2.0
+    # frame of the outputs
+    frame_id: 'map'

@@ -1,0 +1,292 @@
+"""The ROS nodes: lockstep equals in-process, bad input is dropped, stale input stops the ego,
+another stack can drive the ego with nav_msgs/Path."""
+
+import dataclasses
+import math
+from pathlib import Path as FilePath
+
+import numpy as np
+import pytest
+import yaml
+
+pytestmark = pytest.mark.ros
+
+rclpy = pytest.importorskip('rclpy', reason='needs the ROS workspace')
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from padai_msgs import msg as pm  # noqa: E402
+
+from padai.planners import make_planner  # noqa: E402
+from padai.rollout import run_episode  # noqa: E402
+from padai.scenario import load_scenario  # noqa: E402
+from padai.sim import Outcome, Simulator  # noqa: E402
+from padai_ros import convert, qos, topics  # noqa: E402
+
+from harness import NodeStack  # noqa: E402
+
+REPO = FilePath(__file__).resolve().parents[2]
+
+
+def in_process(planner_name, scenario, mode, seed):
+    """The episode as `padai eval` runs it, with the Decision fields of every step."""
+    from padai_planner.planner_node import decision_fields
+
+    checkpoint = f'models/{scenario}/policy.pt' if planner_name == 'padai' else None
+    planner = make_planner(planner_name, checkpoint)
+    fields = []
+
+    class Recording:
+        name = planner.name
+
+        def reset(self, sc):
+            planner.reset(sc)
+
+        def plan(self, obs):
+            traj = planner.plan(obs)
+            fields.append(decision_fields(planner, traj))
+            return traj
+
+    record = run_episode(Simulator(load_scenario(scenario)), Recording(), mode, seed)
+    return record, fields
+
+
+@pytest.mark.parametrize('planner,scenario,mode,seed', [
+    ('emp', 'crossroad', 'both', 1000),
+    ('rsa', 't_intersection', 'late', 1001),
+    ('constant_speed', 'overtake', 'early', 1002),
+    ('padai', 't_intersection', 'early', 1003),
+])
+def test_lockstep_run_makes_the_in_process_decisions(planner, scenario, mode, seed):
+    record, fields = in_process(planner, scenario, mode, seed)
+    with NodeStack(planner) as stack:
+        stack.wait_connected(4)  # visibility, prediction, planner, probe
+        stack.reset(scenario, mode, seed)
+        statuses = stack.run_episode()
+    last = statuses[-1]
+    assert convert.OUTCOMES[last.outcome] is record.outcome
+    assert last.reason == record.reason
+    assert last.step == len(record.steps) - 1
+    assert [s.refused or None for s in statuses] == [st.refused for st in record.steps]
+    assert len(stack.decisions) == len(fields)
+    for k, (d, f) in enumerate(zip(stack.decisions, fields)):
+        assert d.target_speed_mps == pytest.approx(f['target_speed_mps'], abs=1e-9), k
+        assert d.target_lateral_offset_m == pytest.approx(f['target_lateral_offset_m'],
+                                                          abs=1e-9), k
+        assert (d.rss_verdict, d.risky, d.trigger) == (f['rss_verdict'], f['risky'],
+                                                       f['trigger']), k
+
+
+def test_param_files_hold_the_node_defaults():
+    from padai_planner.planner_node import PlannerParams
+    from padai_planner.prediction_node import PredictionParams
+    from padai_planner.visibility_node import VisibilityParams
+    from padai_sim.sim_node import SimParams
+
+    for path, node, cls in [('padai_sim/config/sim_node.param.yaml', 'sim', SimParams),
+                            ('padai_planner/config/visibility_node.param.yaml', 'visibility',
+                             VisibilityParams),
+                            ('padai_planner/config/prediction_node.param.yaml', 'prediction',
+                             PredictionParams),
+                            ('padai_planner/config/planner_node.param.yaml', 'planner',
+                             PlannerParams)]:
+        values = yaml.safe_load((REPO / path).read_text())[node]['ros__parameters']
+        assert values == dataclasses.asdict(cls()), path
+
+
+class World:
+    """Messages of a real episode (crossroad, constant speed), step by step, for feeding nodes
+    by hand."""
+
+    def __init__(self, steps=70):
+        self.sim = Simulator(load_scenario('crossroad'))
+        planner = make_planner('constant_speed')
+        planner.reset(self.sim.scenario)
+        obs = self.sim.reset('both', 3)
+        self.steps = [self.messages(obs)]
+        for _ in range(steps):
+            res = self.sim.step(planner.plan(obs))
+            obs = res.observation
+            self.steps.append(self.messages(obs))
+            if res.outcome is not Outcome.RUNNING:
+                break
+
+    def messages(self, obs):
+        sim, sc = self.sim, self.sim.scenario
+        world = sim.world()
+        status = pm.EpisodeStatus(scenario='crossroad', mode='both', seed=3,
+                                  step=sim.step_index, sim_time_s=obs.t_s)
+        status.header.stamp = convert.stamp(obs.t_s)
+        return {
+            'ego': convert.ego_state_msg(obs.ego, sc.ego.length_m, sc.ego.width_m),
+            'agents': convert.agents_msg(obs.t_s, world),
+            'footprints': convert.occluders_msg(obs.t_s, world.footprints, world.ids.tolist(),
+                                                pm.Occluder.DYNAMIC_VEHICLE),
+            'status': status,
+            'region': convert.visible_region_msg(obs.t_s, obs.sensor_xy, 100.0,
+                                                 obs.visible_region),
+            'observed': convert.observed_agents_msg(obs.t_s, obs.agents)}
+
+    def buildings(self):
+        return convert.occluders_msg(0.0, self.sim.buildings,
+                                     [b.building_id for b in self.sim.scenario.buildings],
+                                     pm.Occluder.STATIC_BUILDING)
+
+
+TOPIC = {'ego': (pm.EgoState, topics.EGO_STATE), 'agents': (pm.AgentArray, topics.AGENTS),
+         'footprints': (pm.OccluderArray, topics.DYNAMIC_OCCLUDERS),
+         'status': (pm.EpisodeStatus, topics.EPISODE_STATUS),
+         'region': (pm.VisibleRegion, topics.VISIBLE_REGION),
+         'observed': (pm.ObservedAgentArray, topics.OBSERVED_AGENTS)}
+
+
+class Feeder:
+    """Publishers of the given inputs on a NodeStack's probe, and a subscription to one output."""
+
+    def __init__(self, stack, names, out_type, out_topic, latched=None):
+        self.stack = stack
+        self.pubs = {n: stack.probe.create_publisher(*TOPIC[n], qos.STEP) for n in names}
+        if latched is not None:
+            self.latched = stack.probe.create_publisher(pm.OccluderArray,
+                                                        topics.STATIC_OCCLUDERS, qos.LATCHED)
+            self.latched.publish(latched)
+        self.got = []
+        stack.probe.create_subscription(out_type, out_topic, self.got.append, qos.STEP)
+        stack.spin_until(lambda: all(p.get_subscription_count() for p in self.pubs.values()),
+                         10.0, 'discovery')
+
+    def send(self, messages, **override):
+        for n, pub in self.pubs.items():
+            pub.publish(override.get(n, messages[n]))
+
+    def expect(self, count, what):
+        self.stack.spin_until(lambda: len(self.got) >= count, 10.0, what)
+
+
+def test_visibility_node_drops_a_malformed_step_and_uses_the_next():
+    world = World()
+    with NodeStack(nodes=('visibility',)) as stack:
+        feed = Feeder(stack, ('ego', 'agents', 'footprints', 'status'), pm.VisibleRegion,
+                      topics.VISIBLE_REGION, latched=world.buildings())
+        stack.spin_until(lambda: stack.nodes['visibility'].buildings is not None, 10.0,
+                         'buildings')
+        bad = world.steps[0]['ego']
+        bad.pose.position.x = math.nan
+        feed.send(world.steps[0], ego=bad)
+        feed.send(world.steps[1])
+        feed.expect(1, 'the region of the good step')
+        assert [convert.seconds(m.header.stamp) for m in feed.got] == [0.1]
+        origin, _, poly = convert.visible_region_from_msg(feed.got[0])
+        np.testing.assert_array_equal(poly, convert.visible_region_from_msg(
+            world.steps[1]['region'])[2])
+
+
+def test_prediction_node_drops_a_history_out_of_order():
+    world = World()
+    k = next(i for i, s in enumerate(world.steps[:-1]) if s['observed'].agents)
+    with NodeStack(nodes=('prediction',)) as stack:
+        feed = Feeder(stack, ('observed', 'region', 'ego', 'status'), pm.PredictionArray,
+                      topics.PREDICTIONS)
+        bad = convert.observed_agents_msg(0.0, ())
+        bad.header = world.steps[k]['observed'].header
+        bad.agents = list(world.steps[k]['observed'].agents)
+        bad.agents[0].history_time_s = list(reversed(bad.agents[0].history_time_s))
+        if len(bad.agents[0].history_time_s) < 2:
+            bad.agents[0].history_time_s = [1.0, 0.5]
+            bad.agents[0].history = [bad.agents[0].state] * 2
+        feed.send(world.steps[k], observed=bad)
+        feed.send(world.steps[k + 1])
+        feed.expect(1, 'the predictions of the good step')
+        assert convert.nanoseconds(feed.got[0].header.stamp) == convert.nanoseconds(
+            world.steps[k + 1]['status'].header.stamp)
+        assert len(feed.got[0].predictions) == len(world.steps[k + 1]['observed'].agents)
+
+
+def test_planner_node_drops_an_empty_region_then_plans():
+    world = World()
+    with NodeStack('emp', nodes=('planner',)) as stack:
+        feed = Feeder(stack, ('ego', 'region', 'observed', 'status'), pm.Trajectory,
+                      topics.TRAJECTORY)
+        empty = pm.VisibleRegion(header=world.steps[0]['region'].header)
+        feed.send(world.steps[0], region=empty)
+        feed.send(world.steps[1])
+        feed.expect(1, 'the trajectory of the good step')
+        assert convert.seconds(feed.got[0].header.stamp) == pytest.approx(0.1)
+        assert len(feed.got[0].points) > 10
+
+
+def test_planner_node_stops_the_ego_on_stale_inputs():
+    world = World()
+    with NodeStack('emp', nodes=('planner',), planner_params={'input_timeout_s': 0.5}) as stack:
+        feed = Feeder(stack, ('ego', 'status'), pm.Trajectory, topics.TRAJECTORY)
+        feed.send(world.steps[5])  # no visible region, no observed agents
+        feed.expect(1, 'a stopping trajectory')
+        traj = convert.trajectory_from_msg(feed.got[0])
+        ego = world.sim.record.steps[5].ego
+        assert traj.v_mps[0] == pytest.approx(ego.v_mps) and traj.v_mps[-1] == 0.0
+        stack.spin_until(lambda: bool(stack.decisions), 5.0, 'the decision')
+        assert stack.decisions[-1].trigger == 'stale inputs' and stack.decisions[-1].risky
+
+
+def test_sim_node_drops_a_bad_trajectory_and_follows_the_next():
+    with NodeStack(nodes=('sim',)) as stack:
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.STEP)
+        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        ego = convert.ego_state_from_msg(ego_states[-1])
+        good = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
+        bad = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
+        bad.points[3].time_from_start = bad.points[2].time_from_start
+        pub.publish(bad)
+        pub.publish(good)
+        stack.spin_until(lambda: len(stack.statuses) >= 2, 5.0, 'the next step')
+        assert stack.statuses[1].step == 1 and stack.statuses[1].refused == ''
+
+
+def test_sim_node_in_real_time_brakes_without_a_trajectory():
+    with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 50.0}) as stack:
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.STEP)
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: len(stack.statuses) >= 10, 10.0, '10 steps')
+        assert all(s.refused == 'no trajectory' for s in stack.statuses[1:10])
+        speeds = [e.speed_mps for e in ego_states[:10]]
+        assert all(b < a for a, b in zip(speeds, speeds[1:]))
+
+
+def test_a_plain_rclpy_node_drives_the_ego_with_nav_path():
+    """Another stack: a node that knows nothing of padai but the topic names and message types
+    follows the lane at 8 m/s by publishing nav_msgs/Path with stamped poses."""
+    with NodeStack(nodes=('sim',)) as stack:
+        other = rclpy.create_node('other_stack', context=stack.context)
+        stack.executor.add_node(other)
+        path_pub = other.create_publisher(Path, topics.EXTERNAL_PATH, 10)
+
+        def on_ego(msg):
+            q = msg.pose.orientation
+            yaw = 2.0 * math.atan2(q.z, q.w)
+            path = Path()
+            path.header = msg.header
+            t0 = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            for k in range(31):
+                pose = PoseStamped()
+                t = t0 + 0.1 * k
+                pose.header.stamp.sec = int(t)
+                pose.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+                pose.pose.position.x = msg.pose.position.x + 8.0 * 0.1 * k * math.cos(yaw)
+                pose.pose.position.y = msg.pose.position.y + 8.0 * 0.1 * k * math.sin(yaw)
+                pose.pose.orientation = q
+                path.poses.append(pose)
+            path_pub.publish(path)
+
+        other.create_subscription(pm.EgoState, topics.EGO_STATE, on_ego, 10)
+        stack.spin_until(lambda: path_pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        statuses = stack.run_episode(60.0)
+        other.destroy_node()
+    assert convert.OUTCOMES[statuses[-1].outcome] is Outcome.SUCCESS, statuses[-1].reason
+    assert sum(bool(s.refused) for s in statuses) <= 2  # the start may be off the 8 m/s plan
