@@ -1,0 +1,58 @@
+"""Tick latency: wall time from the sim's step (its EpisodeStatus arriving) to the trajectory
+stamped with that step arriving, as a subscriber on the same host sees both.
+
+    probe = TickLatency(node)        # subscribes to the status and trajectory topics
+    ... spin ...
+    probe.stats()                    # {'ticks', 'answered', 'p50_ms', 'p95_ms', 'p99_ms', ...}
+
+The status is the last message the sim publishes for a step, and the first one a planner cannot
+do without, so this is the latency of the whole perception -> prediction -> planning chain
+plus the transport, as it is in real time (`lockstep:=false`).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from padai_msgs import msg as pm
+from rclpy.node import Node
+
+from padai_ros import qos, topics
+from padai_ros.convert import nanoseconds
+
+
+class TickLatency:
+    def __init__(self, node: Node, status_topic: str = topics.EPISODE_STATUS,
+                 trajectory_topic: str = topics.TRAJECTORY, keep: int = 100_000):
+        self.keep = keep
+        self.ticks: dict[int, float] = {}  # status stamp [ns] -> wall arrival [s]
+        self.latencies_s: list[float] = []
+        self.dropped = 0  # ticks of finished episodes that were never answered
+        node.create_subscription(pm.EpisodeStatus, status_topic, self.on_status, qos.STEP)
+        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory, qos.STEP)
+
+    def on_status(self, msg: pm.EpisodeStatus) -> None:
+        if msg.step == 0:  # a new episode: its stamps start again from 0
+            self.dropped += len(self.ticks)
+            self.ticks.clear()
+        if msg.outcome == pm.EpisodeStatus.RUNNING and len(self.ticks) < self.keep:
+            self.ticks[nanoseconds(msg.header.stamp)] = time.monotonic()
+
+    def on_trajectory(self, msg: pm.Trajectory) -> None:
+        sent = self.ticks.pop(nanoseconds(msg.header.stamp), None)
+        if sent is not None:
+            self.latencies_s.append(time.monotonic() - sent)
+
+    def stats(self) -> dict:
+        """Latency percentiles [ms] over the answered ticks; `unanswered`: ticks without a
+        trajectory for them (skipped by a planner that fell behind, or still in flight)."""
+        ms = np.asarray(self.latencies_s) * 1e3
+        unanswered = self.dropped + len(self.ticks)
+        out = {'ticks': len(ms) + unanswered, 'answered': int(len(ms)),
+               'unanswered': unanswered}
+        if len(ms):
+            p50, p95, p99 = np.percentile(ms, [50, 95, 99])
+            out |= {'p50_ms': float(p50), 'p95_ms': float(p95), 'p99_ms': float(p99),
+                    'max_ms': float(ms.max())}
+        return out
