@@ -1,0 +1,330 @@
+"""Bags: record to rosbag2/mcap that two readers open, replay with timing, survive SIGKILL."""
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+from ament_index_python.packages import get_package_share_directory
+from mcap.reader import make_reader
+import pytest
+from ruamel.yaml import YAML
+
+pytestmark = [
+    pytest.mark.ros,
+    # lark, which rosidl_parser imports, still uses the sre_* modules Python 3.11 deprecates.
+    pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
+]
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+CONFIG = REPO_ROOT / 'padai_bringup' / 'config'
+EGO_TYPE = 'padai_msgs/msg/EgoState'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+
+@pytest.fixture(scope='module')
+def ros(ros_interfaces):
+    """Initialise rclpy for the module; return the bag module, message classes and typestore."""
+    from builtin_interfaces.msg import Time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    from padai_ros import bag, qos
+
+    rclpy.init()
+    try:
+        yield SimpleNamespace(
+            Executor=SingleThreadedExecutor, Node=Node, bag=bag, qos=qos, Clock=Clock,
+            Time=Time, EgoState=ros_interfaces.msg.EgoState, typestore=bag.build_typestore())
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def executor(ros):
+    """An executor whose nodes are destroyed after the test."""
+    executor = ros.Executor()
+    yield executor
+    for node in executor.get_nodes():
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+
+
+def make_node(ros, executor, name):
+    node = ros.Node(name)
+    executor.add_node(node)
+    return node
+
+
+def spin_until(executor, condition, timeout_s, what):
+    """Spin until condition() holds; fail naming what was awaited after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f'timed out after {timeout_s} s waiting for {what}'
+        executor.spin_once(timeout_sec=0.02)
+
+
+def ego(ros, i):
+    """EgoState number i: distinct speed, position and stamp."""
+    msg = ros.EgoState()
+    msg.header.stamp.sec = 100 + i
+    msg.pose.position.x = 10.0 * i + 0.5
+    msg.speed_mps = i + 0.25
+    msg.length_m, msg.width_m = 4.5, 1.8
+    return msg
+
+
+def make_bag(ros, path, stamps_ns, topic='/test_bag/replay/ego'):
+    """Write a bag with one EgoState per stamp (speed_mps = index + 0.25), ROS-free."""
+    from rclpy.serialization import serialize_message
+    writer = ros.bag.BagWriter(path, ros.typestore)
+    connection = writer.add_topic(topic, EGO_TYPE)
+    for i, stamp in enumerate(stamps_ns):
+        writer.write(connection, stamp, serialize_message(ego(ros, i)))
+    writer.close()
+    return path
+
+
+def test_typestore_hashes_match_the_generated_interfaces(ros):
+    """rosbags' RIHS01 hash of every padai_msgs message is the one rosidl generated."""
+    share = Path(get_package_share_directory('padai_msgs')) / 'msg'
+    for path in sorted(share.glob('*.json')):
+        name = f'padai_msgs/msg/{path.stem}'
+        hashes = {h['type_name']: h['hash_string']
+                  for h in json.loads(path.read_text())['type_hashes']}
+        assert ros.typestore.hash_rihs01(name) == hashes[name], name
+
+
+def test_record_opens_with_rosbags_and_mcap(ros, executor, tmp_path):
+    """Recorded EgoState and Clock messages come back, counted and decoded, from both readers."""
+    from rosbags.highlevel import AnyReader
+    talker = make_node(ros, executor, 'bag_test_talker')
+    ego_pub = talker.create_publisher(ros.EgoState, '/test_bag/rec/ego', ros.qos.STEP)
+    clock_pub = talker.create_publisher(ros.Clock, '/test_bag/rec/clock', ros.qos.CLOCK)
+    recorder_node = make_node(ros, executor, 'bag_test_recorder')
+    params = ros.bag.RecordParams(topics=('/test_bag/rec/ego', '/test_bag/rec/clock'),
+                                  output=str(tmp_path / 'bag'), flush_period_s=0.2)
+    recorder = ros.bag.Recorder(recorder_node, params, ros.typestore)
+    try:
+        spin_until(executor, lambda: ego_pub.get_subscription_count() >= 1
+                   and clock_pub.get_subscription_count() >= 1, 10.0, 'the recorder to subscribe')
+        for i in range(5):
+            ego_pub.publish(ego(ros, i))
+        for sec in (7, 8, 9):
+            clock_pub.publish(ros.Clock(clock=ros.Time(sec=sec)))
+        spin_until(executor, lambda: recorder.writer.message_count == 8, 5.0, '8 messages')
+    finally:
+        recorder.close()
+    assert recorder.topics == {'/test_bag/rec/ego': EGO_TYPE, '/test_bag/rec/clock': CLOCK_TYPE}
+
+    with AnyReader([tmp_path / 'bag'], default_typestore=ros.typestore) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts == {'/test_bag/rec/ego': 5, '/test_bag/rec/clock': 3}
+        decoded = [(c.topic, reader.deserialize(data, c.msgtype))
+                   for c, _, data in reader.messages()]
+    assert [m.speed_mps for t, m in decoded if t.endswith('ego')] == [0.25, 1.25, 2.25, 3.25, 4.25]
+    assert [m.clock.sec for t, m in decoded if t.endswith('clock')] == [7, 8, 9]
+
+    with open(tmp_path / 'bag' / 'bag.mcap', 'rb') as stream:
+        mcap_reader = make_reader(stream)
+        assert mcap_reader.get_summary().statistics.message_count == 8  # closed: indexed
+        speeds = [ros.typestore.deserialize_cdr(message.data, schema.name).pose.position.x
+                  for schema, channel, message in mcap_reader.iter_messages()
+                  if channel.topic == '/test_bag/rec/ego']
+    assert speeds == [0.5, 10.5, 20.5, 30.5, 40.5]
+
+
+def test_replay_keeps_order_timing_scaled_by_rate_and_clock(ros, executor, tmp_path):
+    """Six messages 0.2 s apart at rate 2 arrive in order about 0.1 s apart; /clock too."""
+    stamps = [1_000_000_000 + i * 200_000_000 for i in range(6)]
+    path = make_bag(ros, tmp_path / 'bag', stamps)
+    listener = make_node(ros, executor, 'bag_test_listener')
+    arrivals, clocks = [], []
+    listener.create_subscription(ros.EgoState, '/test_bag/replay/ego',
+                                 lambda m: arrivals.append((time.monotonic(), m.speed_mps)),
+                                 ros.qos.STEP)
+    listener.create_subscription(ros.Clock, '/clock',
+                                 lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                                 ros.qos.CLOCK)
+    replayer = ros.bag.Replayer(make_node(ros, executor, 'bag_test_replayer'),
+                                ros.bag.ReplayParams(bag=str(path), rate=2.0))
+    try:
+        spin_until(executor, lambda: min(replayer.subscriber_counts().values()) >= 1, 10.0,
+                   'the listener to match the replayer')
+        replayer.start()
+        spin_until(executor, lambda: len(arrivals) == len(clocks) == 6, 5.0,
+                   'six replayed messages and clocks')
+        assert replayer.wait(1.0) and replayer.done.result() == 6
+    finally:
+        replayer.close()
+    assert [speed for _, speed in arrivals] == [i + 0.25 for i in range(6)]
+    assert clocks == stamps
+    span_s = arrivals[-1][0] - arrivals[0][0]  # 0.5 s at rate 2, 1.0 s as recorded
+    assert 0.35 < span_s < 0.8, span_s
+
+
+def test_replay_one_by_one_and_loop(ros, executor, tmp_path):
+    """publish_next returns each message in order, then None; with loop it starts again."""
+    path = make_bag(ros, tmp_path / 'bag', [5, 6, 7])
+    node = make_node(ros, executor, 'bag_test_stepper')
+    replayer = ros.bag.Replayer(node, ros.bag.ReplayParams(bag=str(path), clock=False))
+    try:
+        assert replayer.topics == {'/test_bag/replay/ego': EGO_TYPE}
+        assert [replayer.publish_next().timestamp_ns for _ in range(3)] == [5, 6, 7]
+        assert replayer.publish_next() is None and replayer.done.done()
+    finally:
+        replayer.close()
+    looping = ros.bag.Replayer(node, ros.bag.ReplayParams(bag=str(path), loop=True, clock=False))
+    try:
+        assert [looping.publish_next().timestamp_ns for _ in range(7)] == [5, 6, 7, 5, 6, 7, 5]
+        assert not looping.done.done()
+    finally:
+        looping.close()
+
+
+def test_file_on_disk_changes_only_at_seals(ros, tmp_path):
+    """
+    Between seals the mcap file does not change; rosbags' own 1 MiB chunk close seals at once.
+
+    So a copy taken at any moment (what a SIGKILL leaves) is a complete bag.
+    """
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
+    writer = ros.bag.BagWriter(tmp_path / 'bag', ros.typestore)
+    connection = writer.add_topic('/test_bag/big', 'std_msgs/msg/String')
+    data = bytes(ros.typestore.serialize_cdr(String(data='x' * 4000), 'std_msgs/msg/String'))
+    mcap_path = tmp_path / 'bag' / 'bag.mcap'
+    sizes = []
+    for i in range(300):  # 1.2 MiB: rosbags closes one chunk on the way
+        writer.write(connection, i, data)
+        sizes.append(mcap_path.stat().st_size)
+    sealed_count = writer.sealed_count
+    snapshot = tmp_path / 'snapshot'
+    snapshot.mkdir()
+    for path in (tmp_path / 'bag').iterdir():
+        (snapshot / path.name).write_bytes(path.read_bytes())
+    writer.close()
+    assert len(set(sizes)) == 2  # the sealed empty bag, then the first full chunk
+    kept = [m.timestamp_ns for m in ros.bag.read_messages(snapshot)]
+    assert kept == list(range(sealed_count)) and 200 < len(kept) < 300
+    assert len(list(ros.bag.read_messages(tmp_path / 'bag'))) == 300
+
+
+def record_process(output, *extra):
+    args = [sys.executable, '-m', 'padai_bringup.record_node', '--ros-args',
+            '-p', "topics:=['/test_bag/kill/ego']", '-p', f'output:={output}',
+            '-p', 'flush_period_s:=0.2', *extra]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_sigkill_keeps_the_sealed_messages_sigterm_and_sigint_close(ros, executor, tmp_path):
+    """
+    After SIGKILL the bag opens with rosbags and mcap and holds every message sealed before it.
+
+    Two more recorders, given the type so they subscribe before any publisher exists, get
+    SIGTERM and SIGINT and leave properly closed (indexed) bags with every message.
+    """
+    killed, closed = tmp_path / 'killed', (tmp_path / 'terminated', tmp_path / 'interrupted')
+    given_type = ('-p', f"types:=['{EGO_TYPE}']")
+    procs = [record_process(killed)] + [record_process(path, *given_type) for path in closed]
+    try:
+        talker = make_node(ros, executor, 'bag_test_kill_talker')
+        pub = talker.create_publisher(ros.EgoState, '/test_bag/kill/ego', ros.qos.STEP)
+        spin_until(executor, lambda: pub.get_subscription_count() >= 3, 20.0,
+                   'the three recorders to subscribe')
+        for i in range(10):
+            pub.publish(ego(ros, i))
+        spin_until(executor, lambda: all(sealed(ros, p) == 10 for p in (killed, *closed)), 10.0,
+                   'the recorders to seal 10 messages')
+        for i in range(10, 15):
+            pub.publish(ego(ros, i))
+        procs[0].send_signal(signal.SIGKILL)
+        assert procs[0].wait(5.0) == -signal.SIGKILL
+        spin_until(executor, lambda: all(sealed(ros, p) == 15 for p in closed), 10.0,
+                   'the last 5 to be sealed')
+        for proc, signum in zip(procs[1:], (signal.SIGTERM, signal.SIGINT)):
+            proc.send_signal(signum)
+        for proc in procs[1:]:
+            assert proc.wait(10.0) == 0, proc.stdout.read()
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            proc.stdout.close()
+
+    speeds = [ros.typestore.deserialize_cdr(m.data, m.msgtype).speed_mps
+              for m in ros.bag.read_messages(killed)]
+    assert len(speeds) >= 10
+    assert speeds == [i + 0.25 for i in range(len(speeds))]  # a prefix: nothing torn, in order
+    with open(killed / 'killed.mcap', 'rb') as stream:
+        mcap_reader = make_reader(stream)
+        assert mcap_reader.get_summary() is None  # the temporary footer: no index
+        assert sum(1 for _ in mcap_reader.iter_messages()) == len(speeds)
+    for path in closed:
+        with open(path / f'{path.name}.mcap', 'rb') as stream:
+            mcap_reader = make_reader(stream)
+            assert mcap_reader.get_summary().statistics.message_count == 15, path.name
+            assert sum(1 for _ in mcap_reader.iter_messages()) == 15, path.name
+    print(f'SIGKILL kept {len(speeds)} of 15 messages (10 sealed before the kill)')
+
+
+def sealed(ros, path):
+    """Messages in the bag as its metadata.yaml says (0 while it cannot be read)."""
+    try:
+        reader = ros.bag.open_bag(path)
+    except ros.bag.BagError:
+        return 0
+    count = reader.message_count
+    reader.close()
+    return count
+
+
+@pytest.mark.parametrize('kind', ['missing', 'directory', 'file'])
+def test_bad_bag_path_gives_one_line_naming_it(ros, tmp_path, kind):
+    """A missing path, a directory that is no bag or a stray file: a one-line BagError."""
+    path = tmp_path / 'nothing'
+    if kind == 'directory':
+        path.mkdir()
+        (path / 'metadata.yaml').write_text('not: [a bag')
+    elif kind == 'file':
+        path.write_text('hello')
+    with pytest.raises(ros.bag.BagError) as error:
+        ros.bag.open_bag(path)
+    message = str(error.value)
+    assert str(path) in message and '\n' not in message
+
+
+def test_replay_node_with_a_bad_bag_exits_with_one_line(tmp_path):
+    """replay_node given a bag path that does not exist prints one line naming it, exits 1."""
+    path = tmp_path / 'no_such_bag'
+    result = subprocess.run(
+        [sys.executable, '-m', 'padai_bringup.replay_node', '--ros-args', '-p', f'bag:={path}'],
+        capture_output=True, text=True, timeout=30, env=dict(os.environ))
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [f'replay_node: {path}: no such bag (the path '
+                                                  'does not exist)']
+
+
+@pytest.mark.parametrize(('node', 'params_class'), [('record_node', 'RecordParams'),
+                                                    ('replay_node', 'ReplayParams')])
+def test_param_file_holds_exactly_the_dataclass_fields(ros, executor, node, params_class):
+    """Each config/*.param.yaml key is a field and every field is in the file, at its default."""
+    path = CONFIG / f'{node}.param.yaml'
+    keys = YAML(typ='safe').load(path.read_text())['/**']['ros__parameters']
+    cls = getattr(ros.bag, params_class)
+    assert set(keys) == {f.name for f in dataclasses.fields(cls)}
+    loaded = ros.Node(f'bag_test_{node}', cli_args=['--ros-args', '--params-file', str(path)])
+    executor.add_node(loaded)
+    assert ros.bag.declare_params(loaded, cls) == cls()
+    if params_class == 'RecordParams':  # an empty-array default still takes a string array
+        overridden = ros.Node('bag_test_topics', cli_args=['--ros-args', '-p', 'topics:=[/a]'])
+        executor.add_node(overridden)
+        assert ros.bag.declare_params(overridden, cls).topics == ('/a',)
