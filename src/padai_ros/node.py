@@ -20,8 +20,9 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from padai.road import RoadMap
 from padai.scenario import Scenario, load_scenario
@@ -30,35 +31,38 @@ from padai_ros.convert import BadMessage
 
 T = TypeVar('T')
 
-_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
-          'list[str]': ParameterType.PARAMETER_STRING_ARRAY}
 
-
-def param(default: Any, description: str) -> Any:
-    """A dataclass field that is a node parameter with this description."""
-    if isinstance(default, list):
-        return dataclasses.field(default_factory=lambda: list(default),
-                                 metadata={'description': description})
-    return dataclasses.field(default=default, metadata={'description': description})
+def param(default: Any, description: str,
+          range: tuple[float, float] | None = None) -> Any:  # noqa: A002 (the ROS term)
+    """A dataclass field that is a node parameter with this description (and, for a float,
+    this inclusive range). A tuple of strings is a string-array parameter."""
+    meta = {'description': description}
+    if range is not None:
+        meta['range'] = range
+    return dataclasses.field(default=default, metadata=meta)
 
 
 def declare_parameters(node: Node, cls: type[T]) -> T:
-    """Declare every field of the dataclass `cls` as a parameter of `node`; return the values.
+    """Declare every field of the dataclass `cls` as a read-only parameter of `node` (with its
+    description and range); return the values.
 
-    A value of the wrong type is refused by rclpy with the parameter's name (write floats
-    with a point: `-p rate:=2.0`).
+    A value of the wrong type or out of range is refused by rclpy with the parameter's name
+    (write floats with a point: `-p rate:=2.0`). A tuple field is a string array; it is
+    declared by type, since an empty default would declare a byte array, so an empty array
+    in a parameter file, or none, gives the field's default.
     """
     values = {}
     for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        kind = 'list[str]' if isinstance(default, list) else type(default)
-        desc = ParameterDescriptor(name=f.name, type=_TYPES[kind],
-                                   description=f.metadata.get('description', ''),
+        desc = ParameterDescriptor(description=f.metadata.get('description', ''),
                                    read_only=True)
-        node.declare_parameter(f.name, default, desc)
-        value = node.get_parameter(f.name).value
-        values[f.name] = list(value) if kind == 'list[str]' else value
+        if 'range' in f.metadata:
+            lo, hi = f.metadata['range']
+            desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
+        if isinstance(f.default, tuple):
+            value = node.declare_parameter(f.name, Parameter.Type.STRING_ARRAY, desc).value
+            values[f.name] = f.default if value is None else tuple(value)
+        else:
+            values[f.name] = node.declare_parameter(f.name, f.default, desc).value
     return cls(**values)
 
 
