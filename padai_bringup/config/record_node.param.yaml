@@ -1,4 +1,4 @@
-# record_node: every field of padai_ros.bag.RecordParams (its docstrings say what each does).
+# record_node: every field of padai_ros.bag.RecordParams (see each field's description).
 /**:
   ros__parameters:
     topics: []  # empty: every topic of the graph

@@ -1,7 +1,8 @@
-# replay_node: every field of padai_ros.bag.ReplayParams (its docstrings say what each does).
+# replay_node: every field of padai_ros.bag.ReplayParams (see each field's description).
 /**:
   ros__parameters:
     bag: ''
+    topics: []  # empty: every recorded topic
     rate: 1.0
     loop: false
     clock: true

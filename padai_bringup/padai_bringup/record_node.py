@@ -13,7 +13,9 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from padai_ros.bag import BagError, declare_params, Recorder, RecordParams
+from padai_ros.bag import Recorder, RecordParams
+from padai_ros.bag_io import BagError
+from padai_ros.node import declare_parameters
 
 
 class RecordNode(Node):
@@ -21,7 +23,7 @@ class RecordNode(Node):
 
     def __init__(self):
         super().__init__('record')
-        self.params = declare_params(self, RecordParams)
+        self.params = declare_parameters(self, RecordParams)
         self.recorder = Recorder(self, self.params)
         self.get_logger().info(f'recording into {self.recorder.path}')
 

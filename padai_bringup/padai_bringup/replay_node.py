@@ -12,7 +12,9 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from padai_ros.bag import BagError, declare_params, Replayer, ReplayParams
+from padai_ros.bag import Replayer, ReplayParams
+from padai_ros.bag_io import BagError
+from padai_ros.node import declare_parameters
 
 
 class ReplayNode(Node):
@@ -20,7 +22,7 @@ class ReplayNode(Node):
 
     def __init__(self):
         super().__init__('replay')
-        self.params = declare_params(self, ReplayParams)
+        self.params = declare_parameters(self, ReplayParams)
         self.replayer = Replayer(self, self.params)
         for warning in self.replayer.warnings:
             self.get_logger().warning(warning)

@@ -36,13 +36,14 @@ def ros(ros_interfaces):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from padai_ros import bag, qos
+    from padai_ros import bag, bag_io, qos
 
     rclpy.init()
     try:
         yield SimpleNamespace(
-            Executor=SingleThreadedExecutor, Node=Node, bag=bag, qos=qos, Clock=Clock,
-            Time=Time, EgoState=ros_interfaces.msg.EgoState, typestore=bag.build_typestore())
+            Executor=SingleThreadedExecutor, Node=Node, bag=bag, bag_io=bag_io, qos=qos,
+            Clock=Clock, Time=Time, EgoState=ros_interfaces.msg.EgoState,
+            typestore=bag_io.build_typestore())
     finally:
         rclpy.try_shutdown()
 
@@ -85,7 +86,7 @@ def ego(ros, i):
 def make_bag(ros, path, stamps_ns, topic='/test_bag/replay/ego'):
     """Write a bag with one EgoState per stamp (speed_mps = index + 0.25), ROS-free."""
     from rclpy.serialization import serialize_message
-    writer = ros.bag.BagWriter(path, ros.typestore)
+    writer = ros.bag_io.BagWriter(path, ros.typestore)
     connection = writer.add_topic(topic, EGO_TYPE)
     for i, stamp in enumerate(stamps_ns):
         writer.write(connection, stamp, serialize_message(ego(ros, i)))
@@ -190,6 +191,41 @@ def test_replay_one_by_one_and_loop(ros, executor, tmp_path):
         looping.close()
 
 
+def test_replay_only_the_chosen_topics(ros, executor, tmp_path):
+    """`topics` picks recorded topics; one the bag lacks is a warning; none left: nothing."""
+    from rclpy.serialization import serialize_message
+    writer = ros.bag_io.BagWriter(tmp_path / 'bag', ros.typestore)
+    a, b = (writer.add_topic(f'/test_bag/filter/{n}', EGO_TYPE) for n in 'ab')
+    for i in range(6):
+        writer.write((a, b)[i % 2], i, serialize_message(ego(ros, i)))
+    writer.close()
+    node = make_node(ros, executor, 'bag_test_filter')
+    params = ros.bag.ReplayParams(bag=str(tmp_path / 'bag'), clock=False,
+                                  topics=('/test_bag/filter/b', '/test_bag/filter/none'))
+    replayer = ros.bag.Replayer(node, params)
+    try:
+        assert replayer.topics == {'/test_bag/filter/b': EGO_TYPE}
+        assert replayer.warnings == ['/test_bag/filter/none: not in the bag']
+        assert [m.timestamp_ns for m in iter(replayer.publish_next, None)] == [1, 3, 5]
+    finally:
+        replayer.close()
+    nothing = ros.bag.Replayer(node, dataclasses.replace(params, topics=('/test_bag/none',)))
+    try:
+        assert nothing.topics == {} and nothing.publish_next() is None
+    finally:
+        nothing.close()
+
+
+def test_bag_io_imports_no_ros():
+    """The bag file library reads and writes bags without rclpy or generated messages."""
+    code = ('import sys, padai_ros.bag_io; '
+            "sys.exit(' '.join(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'padai_msgs', 'rosgraph_msgs')) or None)")
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=30)
+    assert result.returncode == 0, result.stderr
+
+
 def test_file_on_disk_changes_only_at_seals(ros, tmp_path):
     """
     Between seals the mcap file does not change; rosbags' own 1 MiB chunk close seals at once.
@@ -197,7 +233,7 @@ def test_file_on_disk_changes_only_at_seals(ros, tmp_path):
     So a copy taken at any moment (what a SIGKILL leaves) is a complete bag.
     """
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
-    writer = ros.bag.BagWriter(tmp_path / 'bag', ros.typestore)
+    writer = ros.bag_io.BagWriter(tmp_path / 'bag', ros.typestore)
     connection = writer.add_topic('/test_bag/big', 'std_msgs/msg/String')
     data = bytes(ros.typestore.serialize_cdr(String(data='x' * 4000), 'std_msgs/msg/String'))
     mcap_path = tmp_path / 'bag' / 'bag.mcap'
@@ -212,9 +248,9 @@ def test_file_on_disk_changes_only_at_seals(ros, tmp_path):
         (snapshot / path.name).write_bytes(path.read_bytes())
     writer.close()
     assert len(set(sizes)) == 2  # the sealed empty bag, then the first full chunk
-    kept = [m.timestamp_ns for m in ros.bag.read_messages(snapshot)]
+    kept = [m.timestamp_ns for m in ros.bag_io.read_messages(snapshot)]
     assert kept == list(range(sealed_count)) and 200 < len(kept) < 300
-    assert len(list(ros.bag.read_messages(tmp_path / 'bag'))) == 300
+    assert len(list(ros.bag_io.read_messages(tmp_path / 'bag'))) == 300
 
 
 def record_process(output, *extra):
@@ -261,7 +297,7 @@ def test_sigkill_keeps_the_sealed_messages_sigterm_and_sigint_close(ros, executo
             proc.stdout.close()
 
     speeds = [ros.typestore.deserialize_cdr(m.data, m.msgtype).speed_mps
-              for m in ros.bag.read_messages(killed)]
+              for m in ros.bag_io.read_messages(killed)]
     assert len(speeds) >= 10
     assert speeds == [i + 0.25 for i in range(len(speeds))]  # a prefix: nothing torn, in order
     with open(killed / 'killed.mcap', 'rb') as stream:
@@ -279,8 +315,8 @@ def test_sigkill_keeps_the_sealed_messages_sigterm_and_sigint_close(ros, executo
 def sealed(ros, path):
     """Messages in the bag as its metadata.yaml says (0 while it cannot be read)."""
     try:
-        reader = ros.bag.open_bag(path)
-    except ros.bag.BagError:
+        reader = ros.bag_io.open_bag(path)
+    except ros.bag_io.BagError:
         return 0
     count = reader.message_count
     reader.close()
@@ -296,8 +332,8 @@ def test_bad_bag_path_gives_one_line_naming_it(ros, tmp_path, kind):
         (path / 'metadata.yaml').write_text('not: [a bag')
     elif kind == 'file':
         path.write_text('hello')
-    with pytest.raises(ros.bag.BagError) as error:
-        ros.bag.open_bag(path)
+    with pytest.raises(ros.bag_io.BagError) as error:
+        ros.bag_io.open_bag(path)
     message = str(error.value)
     assert str(path) in message and '\n' not in message
 
@@ -317,14 +353,151 @@ def test_replay_node_with_a_bad_bag_exits_with_one_line(tmp_path):
                                                     ('replay_node', 'ReplayParams')])
 def test_param_file_holds_exactly_the_dataclass_fields(ros, executor, node, params_class):
     """Each config/*.param.yaml key is a field and every field is in the file, at its default."""
+    from padai_ros.node import declare_parameters
     path = CONFIG / f'{node}.param.yaml'
     keys = YAML(typ='safe').load(path.read_text())['/**']['ros__parameters']
     cls = getattr(ros.bag, params_class)
     assert set(keys) == {f.name for f in dataclasses.fields(cls)}
     loaded = ros.Node(f'bag_test_{node}', cli_args=['--ros-args', '--params-file', str(path)])
     executor.add_node(loaded)
-    assert ros.bag.declare_params(loaded, cls) == cls()
-    if params_class == 'RecordParams':  # an empty-array default still takes a string array
-        overridden = ros.Node('bag_test_topics', cli_args=['--ros-args', '-p', 'topics:=[/a]'])
-        executor.add_node(overridden)
-        assert ros.bag.declare_params(overridden, cls).topics == ('/a',)
+    assert declare_parameters(loaded, cls) == cls()
+    # An empty-array default still takes a string array.
+    overridden = ros.Node('bag_test_topics', cli_args=['--ros-args', '-p', 'topics:=[/a]'])
+    executor.add_node(overridden)
+    assert declare_parameters(overridden, cls).topics == ('/a',)
+
+
+def world_topics():
+    """The topics the sim node publishes, and those stamped with the step's time."""
+    from padai_ros import topics
+    step = (topics.DYNAMIC_OCCLUDERS, topics.AGENTS, topics.EGO_STATE, topics.EPISODE_STATUS)
+    return (topics.CLOCK, topics.MAP, topics.STATIC_OCCLUDERS, *step), step
+
+
+def spin_until_matched(stack, nodes, topic_names):
+    """Spin until each publisher of these topics on nodes has matched every subscription.
+
+    The stack's nodes share one DDS participant, so the graph lists a subscription at once;
+    matching it takes a moment, and a step published before then would be lost for it.
+    """
+    pubs = [p for node in nodes for p in node.publishers if p.topic_name in topic_names]
+    stack.spin_until(lambda: all(p.get_subscription_count() == stack.probe.count_subscribers(
+        p.topic_name) for p in pubs), 10.0, 'every subscription to match its publisher')
+
+
+def decision_key(msg):
+    """What a Decision says about its step, compared exactly (the inputs are bit-identical)."""
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.target_speed_mps,
+            msg.target_lateral_offset_m, msg.rss_verdict, msg.risky, msg.trigger)
+
+
+def record_live_run(ros, bag_path, planner, scenario, mode, seed):
+    """Run an episode of the whole stack in lockstep, recording the world and the decisions.
+
+    :return: the live run's decisions, one per step (the planner answers the last step too)
+    """
+    import rclpy
+    from harness import NodeStack
+    from padai_ros import topics
+
+    world, _ = world_topics()
+    recorded = (*world, topics.DECISION)
+    with NodeStack(planner) as stack:
+        node = rclpy.create_node('recorder', context=stack.context)
+        stack.executor.add_node(node)
+        recorder = ros.bag.Recorder(node, ros.bag.RecordParams(
+            topics=recorded, output=str(bag_path)), ros.typestore)
+        try:
+            stack.spin_until(lambda: len(recorder.topics) == len(recorded)
+                             and min(recorder.publisher_counts().values()) >= 1, 10.0,
+                             'the recorder to find every publisher')
+            spin_until_matched(stack, stack.nodes.values(), recorded)
+            stack.reset(scenario, mode, seed)
+            steps = len(stack.run_episode())
+            # Per step: /clock, 4 stamped world messages and the decision; map, buildings once.
+            stack.spin_until(lambda: len(stack.decisions) == steps
+                             and recorder.writer.message_count == 6 * steps + 2, 10.0,
+                             'the last decision and every message in the bag')
+            decisions = list(stack.decisions)
+        finally:
+            recorder.close()
+            stack.executor.remove_node(node)
+            node.destroy_node()
+    return decisions
+
+
+def replay_open_loop(ros, bag_path, planner):
+    """Replay the bag's world into visibility, prediction and planner (no sim), step by step.
+
+    Messages go out in bag order; once the 4 stamped inputs of a step are out, the test spins
+    until the planner's decision for it arrives, so nothing waits on wall time.
+    """
+    import rclpy
+    from harness import NodeStack
+    from rclpy.serialization import deserialize_message
+    from padai_ros import topics
+
+    world, step_topics = world_topics()
+    with NodeStack(planner, nodes=('visibility', 'prediction', 'planner')) as stack:
+        node = rclpy.create_node('replayer', context=stack.context)
+        stack.executor.add_node(node)
+        replayer = ros.bag.Replayer(node, ros.bag.ReplayParams(bag=str(bag_path),
+                                                               topics=world))
+        try:
+            assert set(replayer.topics) == set(world) and not replayer.warnings
+            spin_until_matched(stack, [node], world)
+            visibility = stack.nodes['visibility']
+            inputs = {}  # step stamp (sec, nanosec) -> its stamped inputs published
+            for message in iter(replayer.publish_next, None):
+                if message.topic == topics.STATIC_OCCLUDERS:  # latched: wait for it to land
+                    stack.spin_until(lambda: visibility.buildings is not None, 10.0,
+                                     'the buildings at the visibility node')
+                if message.topic not in step_topics:
+                    continue
+                msg = deserialize_message(message.data, ros.bag.message_class(message.msgtype))
+                stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+                inputs[stamp] = inputs.get(stamp, 0) + 1
+                if inputs[stamp] == len(step_topics):
+                    assert visibility.buildings is not None, 'a step before the buildings'
+                    steps = sum(n == len(step_topics) for n in inputs.values())
+                    stack.spin_until(lambda: len(stack.decisions) >= steps, 10.0,
+                                     f'the decision of step {steps - 1}')
+            return list(stack.decisions), len(inputs)
+        finally:
+            replayer.close()
+            stack.executor.remove_node(node)
+            node.destroy_node()
+
+
+@pytest.mark.parametrize('planner,scenario,mode,seed', [
+    ('padai', 't_intersection', 'late', 1001),  # predictions from the node; RSS fires
+    ('emp', 'crossroad', 'both', 1000),
+])
+def test_open_loop_replay_makes_the_live_decisions(ros, tmp_path, planner, scenario, mode,
+                                                   seed):
+    """
+    A recorded run replayed into the planner nodes in open loop gives the live run's decisions.
+
+    Live: the whole stack in lockstep, a Recorder on its executor recording the world topics
+    the sim publishes and the decisions. Open loop: visibility, prediction and planner with
+    no sim, fed the recorded world by a Replayer. Both decision streams, and the one in the
+    bag, are equal field for field.
+    """
+    from padai_msgs.msg import AgentArray, Decision
+    from rclpy.serialization import deserialize_message
+    from padai_ros import topics
+
+    bag_path = tmp_path / 'live'
+    started = time.monotonic()
+    live = record_live_run(ros, bag_path, planner, scenario, mode, seed)
+    recorded_s = time.monotonic() - started
+    stored = list(ros.bag_io.read_messages(bag_path))
+    in_bag = [deserialize_message(m.data, Decision) for m in stored if m.topic == topics.DECISION]
+    assert any(deserialize_message(m.data, AgentArray).agents
+               for m in stored if m.topic == topics.AGENTS), 'no agent ever appeared'
+    open_loop, steps = replay_open_loop(ros, bag_path, planner)
+    print(f'{len(live)} steps ({sum(d.risky for d in live)} risky): live run '
+          f'{recorded_s:.1f} s, open-loop replay {time.monotonic() - started - recorded_s:.1f} s')
+    assert len(live) == steps > 10
+    assert [decision_key(d) for d in open_loop] == [decision_key(d) for d in live]
+    assert [decision_key(d) for d in in_bag] == [decision_key(d) for d in live]
