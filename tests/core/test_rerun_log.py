@@ -1,0 +1,116 @@
+"""Rerun logging: in-process episodes of every scenario saved as .rrd and read back."""
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from padai import rerun_log as rl
+from padai.planners import make_planner
+from padai.scenario import load_scenario
+from padai.sim import Simulator
+
+# Scenario, mode with hidden agents, seed, planner, and how long to log [s].
+EPISODES = [('overtake', 'late', 1, 'emp', 2.5),
+            ('t_intersection', 'early', 1, 'constant_speed', 4.0),
+            ('crossroad', 'both', 1, 'constant_speed', 6.0)]
+
+STATIC = ['/world/map/centerlines', '/world/map/edges', '/world/buildings']
+TIMED = ['/world/ego', '/world/agents/observed', '/world/agents/hidden',
+         '/world/visibility/area', '/world/visibility/boundary', '/world/predictions',
+         '/world/plan/chosen', '/world/plan/candidates', '/decision/rss', '/decision/episode',
+         '/series/speed/ego', '/series/speed/target', '/series/plan_time/ms', '/series/rss/safe']
+
+
+@pytest.fixture(scope='module', params=EPISODES, ids=[e[0] for e in EPISODES])
+def logged(request, tmp_path_factory):
+    """(record, entities read back from the .rrd, path) of one logged episode."""
+    scenario, mode, seed, planner, until_s = request.param
+    path = tmp_path_factory.mktemp('rrd') / f'{scenario}.rrd'
+    sim = Simulator(load_scenario(scenario))
+    rec, viewer = rl.open_recording(rl.RerunSink('save', path=str(path)), rl.blueprint(sim.road))
+    assert viewer is None
+    record = rl.log_episode(rec, sim, make_planner(planner), mode, seed, until_s=until_s)
+    rec.flush()
+    rec.disconnect()
+    return record, rl.read_rrd(path), path
+
+
+def test_entities_are_there_static_map_and_timed_streams(logged):
+    record, entities, _ = logged
+    for path in STATIC:
+        assert path in entities, path
+        assert all('sim_time' not in b.schema.names for b in entities[path]), path
+    for path in TIMED:
+        assert path in entities, path
+    ego_times = sorted(rl.column(entities['/world/ego'], 'sim_time'))
+    assert len(ego_times) == len(record.steps)
+    assert ego_times[-1].total_seconds() == pytest.approx(record.steps[-1].t_s)
+
+
+def test_hidden_agents_are_logged_apart_from_observed_ones(logged):
+    """At every step the hidden entity holds exactly the ground-truth agents the ego does not
+    see (red wireframes labelled 'hidden'), the observed one exactly those it sees."""
+    record, entities, _ = logged
+    truth = {round(st.t_s, 3): st for st in record.steps}
+    n_hidden = 0
+    for kind in ('observed', 'hidden'):
+        batches = entities[f'/world/agents/{kind}']
+        times = rl.column(batches, 'sim_time')
+        labels = rl.column(batches, 'Boxes3D:labels')
+        assert len(times) == len(record.steps)
+        for t, names in zip(times, labels):
+            st = truth[round(t.total_seconds(), 3)]
+            mask = st.observed if kind == 'observed' else ~st.observed
+            ids = sorted(str(i) for i in st.agent_ids[mask])
+            assert sorted(n.split()[0] for n in names or []) == ids
+            assert all(n.endswith('hidden') == (kind == 'hidden') for n in names or [])
+            n_hidden += len(names or []) if kind == 'hidden' else 0
+        fill = rl.column(batches, 'Boxes3D:fill_mode')
+        assert {f[0] for f in fill if f} == {3 if kind == 'observed' else 1}  # Solid, wireframe
+    assert n_hidden > 0  # each chosen episode has a hidden agent while logged
+
+
+def test_rrd_verifies_with_the_cli(logged):
+    exe = shutil.which('rerun')
+    if exe is None:
+        pytest.skip('no rerun executable on PATH')
+    _, _, path = logged
+    done = subprocess.run([exe, 'rrd', 'verify', str(path)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+
+
+def test_candidates_and_verdicts_at_each_decision(logged):
+    record, entities, _ = logged
+    decisions = math.floor(record.steps[-1].t_s - 1e-6) + 1  # one a second from t = 0
+    assert len(rl.column(entities['/world/plan/candidates'], 'sim_time')) == decisions
+    texts = rl.column(entities['/decision/rss'], 'TextLog:text')
+    assert len(texts) == decisions and all(t[0].startswith('RSS ') for t in texts)
+    # The 4 speeds x 3 offsets lattice; one offset where the scenario allows only one.
+    offsets = len(set(load_scenario(record.scenario).ego.lateral_offset_range_m))
+    strips = rl.column(entities['/world/plan/candidates'], 'LineStrips3D:strips')
+    assert [len(s) for s in strips] == [4 * (3 if offsets == 2 else 1)] * decisions
+
+
+def test_padai_rerun_command_writes_an_rrd(tmp_path):
+    out = tmp_path / 'sub' / 'run.rrd'
+    assert rl.main(['--scenario', 'crossroad', '--mode', 'left', '--until', '0.5',
+                    '--save', str(out)]) == 0
+    assert '/world/ego' in rl.read_rrd(out)
+
+
+def test_sink_rejects_a_bad_mode_naming_the_field():
+    with pytest.raises(ValueError, match='mode'):
+        rl.RerunSink('show')
+
+
+def test_padai_imports_without_rerun():
+    code = ('import sys; sys.modules["rerun"] = None; import padai, padai.rerun_log, '
+            'padai.rollout; assert "rerun_bindings" not in sys.modules')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=Path(__file__).parent)
+    assert done.returncode == 0, done.stderr
