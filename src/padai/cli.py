@@ -1,4 +1,4 @@
-"""The `padai` command line: scenarios, render, simulate, demo, eval and report."""
+"""The `padai` command line: scenarios, render, simulate, demo, eval, report and stack."""
 
 from __future__ import annotations
 
@@ -134,6 +134,12 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_stack_up(args: argparse.Namespace) -> int:
+    from padai_ros.stack import up  # imports rclpy: only for this command
+
+    return up(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='padai', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -218,6 +224,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help='default: the checkpoint path with suffix .onnx (where the padai '
                    'planner looks)')
     p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser('stack', help='the ROS 2 stack: its nodes as processes, episodes')
+    stack = p.add_subparsers(dest='stack_command', required=True)
+    p = stack.add_parser('up', help='start the nodes of a stack description, run episodes '
+                         'through them (results as padai eval), stop them')
+    p.add_argument('--scenario', default='crossroad', help='shipped name or path to a YAML file')
+    p.add_argument('--mode', default=None, help='run this mode only (default: cycle the modes)')
+    p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
+    p.add_argument('--planner', default='padai', help='constant_speed, emp, rsa or padai')
+    p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
+    p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
+    step = p.add_mutually_exclusive_group()
+    step.add_argument('--lockstep', dest='lockstep', action='store_true', default=True,
+                      help='the sim waits for each plan: deterministic (default)')
+    step.add_argument('--realtime', dest='lockstep', action='store_false',
+                      help='the sim runs on the wall clock')
+    p.add_argument('--rerun', nargs='+', default=None, metavar=('spawn|save', 'PATH'),
+                   help='run the viz node: a live viewer, or an .rrd file')
+    p.add_argument('--record', type=Path, default=None, metavar='DIR',
+                   help='run the record node: a bag in DIR')
+    p.add_argument('--json', type=Path, default=None, help='write the results here')
+    p.add_argument('--stack', type=Path, default=None, metavar='FILE', help='stack description '
+                   '(default: padai_bringup/config/stack.yaml)')
+    p.add_argument('--domain-id', type=int, default=None, metavar='N', help='ROS_DOMAIN_ID '
+                   '(default: a free one, locked as scripts/with_ros_domain.sh does)')
+    p.set_defaults(fn=cmd_stack_up)
     return parser
 
 

@@ -1,0 +1,56 @@
+# The Pad-AI stack as `padai stack up` starts it (format: padai_ros/stack.py's docstring).
+# ${...} are the run's variables, from the command line: scenario, mode, seed, planner,
+# checkpoint, lockstep, rerun, rerun_path, record, python. A parameter that is exactly an unset
+# variable (no --mode, no --checkpoint) is not passed, so the node's own default holds.
+
+orchestrator:
+  ready_timeout_s: 60.0       # nodes started -> graph connected [s]
+  episode_timeout_s: 600.0    # reset -> terminal status, wall clock [s]
+  # Each needs a publisher and a subscriber before the first episode (the orchestrator
+  # subscribes to the status, ego state and decision topics itself). Not the predictions:
+  # only planner:=padai subscribes to them.
+  connected_topics:
+    - /padai/episode/status
+    - /padai/ego/state
+    - /padai/agents
+    - /padai/perception/visible_region
+    - /padai/perception/observed_agents
+    - /padai/planning/trajectory
+    - /padai/planning/decision
+
+nodes:
+  - name: sim
+    module: padai_sim.sim_node
+    parameters:
+      scenario: ${scenario}
+      mode: ${mode}
+      seed: ${seed}
+      lockstep: ${lockstep}
+  - name: visibility
+    module: padai_planner.visibility_node
+    parameters:
+      use_sim_time: true
+  - name: prediction
+    module: padai_planner.prediction_node
+    parameters:
+      use_sim_time: true
+  - name: planner
+    module: padai_planner.planner_node
+    parameters:
+      planner: ${planner}
+      checkpoint: ${checkpoint}
+      use_sim_time: true
+  - name: viz
+    module: padai_bringup.viz_node
+    enabled_if: rerun
+    restart: on-failure       # a viewer that went away must not end the run
+    parameters:
+      mode: ${rerun}
+      path: ${rerun_path}
+      use_sim_time: true
+  - name: record
+    module: padai_bringup.record_node
+    enabled_if: record
+    parameters:
+      output: ${record}
+      use_sim_time: true

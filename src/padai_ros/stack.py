@@ -1,0 +1,492 @@
+"""`padai stack up`: start the stack's nodes from a stack description, run episodes, stop.
+
+The stack description (YAML; the shipped one is `padai_bringup/config/stack.yaml`):
+
+    orchestrator:                 # optional; the defaults of `Settings`
+      ready_timeout_s: 60.0
+      episode_timeout_s: 600.0
+      connected_topics: [/padai/episode/status, ...]
+    nodes:
+      - name: sim                 # the node's name (`-r __node:=sim`), unique
+        module: padai_sim.sim_node          # run as `python -m MODULE`, or:
+        # executable: [${python}, path/to/script.py]   (a command, as a list or a string)
+        parameters: {scenario: ${scenario}, lockstep: ${lockstep}}
+        params_files: [sim.param.yaml]      # passed first; relative to the stack file
+        remappings: {/padai/planning/trajectory: /other/trajectory}
+        restart: never            # or on-failure: start it again when it exits (max_restarts)
+        max_restarts: 3
+        enabled_if: record        # run only when this variable is set
+
+`${name}` takes a variable of the run (`VARIABLES`, from the command line). A parameter that is
+exactly one variable keeps its type and is left out (the node's default holds) when the
+variable is not set; inside a longer string an unset variable reads as ''. Each node gets its
+parameters in a params file of its own (`/**: ros__parameters:`), so types survive exactly.
+
+The stack is ready when every enabled node is in the graph, the reset service is available,
+and each of `connected_topics` has a publisher and a subscriber (for the topics the
+orchestrator itself subscribes to, its own subscription must be matched to a publisher).
+Then each episode of `padai.evaluate.episode_jobs` is run: ResetEpisode, then the
+EpisodeStatus stream until a terminal outcome; its steps, duration and refused steps come
+from the statuses, its mean speed from the EgoState speeds, its plan times from the
+Decision.compute_time_s of the steps before the terminal one. The results are those of
+`padai eval` (`padai.evaluate.assemble_results`, schema version 1, one worker).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from string import Template
+from typing import Any, Callable
+
+import yaml
+
+from padai.config import ConfigError, Reader, load_yaml
+from padai_ros import topics
+from padai_ros.supervise import (DomainLock, Interrupted, NodeCrashed, ProcessSpec,
+                                 SignalFlag, Supervisor)
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_STACK = REPO_ROOT / 'padai_bringup' / 'config' / 'stack.yaml'
+VARIABLES = ('scenario', 'mode', 'seed', 'planner', 'checkpoint', 'lockstep', 'rerun',
+             'rerun_path', 'record', 'python')
+RESTART = ('never', 'on-failure')
+_NODE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
+_WHOLE_VARIABLE = re.compile(r'\$\{(\w+)\}$')
+
+
+class StackError(RuntimeError):
+    """The stack could not do its run: not ready in time, a reset refused, an episode stuck."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The orchestrator's own settings (the stack file's `orchestrator` section)."""
+
+    ready_timeout_s: float = 60.0  # [s] from the start of the nodes to a connected graph
+    episode_timeout_s: float = 600.0  # [s] wall time from a reset to its terminal status
+    connected_topics: tuple[str, ...] = ()  # each needs a publisher and a subscriber
+    tail_wait_s: float = 2.0  # [s] for the last steps' EgoState/Decision after the outcome
+    # [s] the graph must stay connected this long before the first episode: seeing both ends
+    # of a topic from here does not mean they have matched each other yet, and a step
+    # published before they have is lost (in lockstep, the sim then waits for its timeout).
+    settle_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the stack description; `${...}` still unresolved."""
+
+    name: str
+    command: tuple[str, ...]  # ('-m', module) for a module, else the executable's argv
+    parameters: dict[str, Any]
+    params_files: tuple[str, ...]
+    remappings: tuple[tuple[str, str], ...]
+    restart: str
+    max_restarts: int
+    enabled_if: str | None
+
+
+@dataclass(frozen=True)
+class Stack:
+    file: Path
+    settings: Settings
+    nodes: tuple[NodeSpec, ...]
+
+
+def _check_variables(r: Reader, key: str, value: Any) -> None:
+    """Fail on a `${...}` that is malformed or names no variable."""
+    texts = value if isinstance(value, list) else [value]
+    for text in texts:
+        if not isinstance(text, str):
+            continue
+        t = Template(text)
+        if not t.is_valid():
+            r.fail(key, '${name} references only', text)
+        for name in t.get_identifiers():
+            if name not in VARIABLES:
+                r.fail(key, f'variables among {", ".join(VARIABLES)}', f'${{{name}}}')
+
+
+def _scalar(value: Any) -> bool:
+    return isinstance(value, (bool, int, float, str))
+
+
+def _node(r: Reader, stack_dir: Path) -> NodeSpec:
+    name = r.string('name')
+    if not _NODE_NAME.match(name):
+        r.fail(r.key('name'), 'a ROS node name (letters, digits, _)', name)
+    module, executable = r.raw('module', None), r.raw('executable', None)
+    if (module is None) == (executable is None):
+        r.fail(r.path or '<node>', 'exactly one of module and executable',
+               {'module': module, 'executable': executable})
+    if module is not None:
+        command = ('-m', r.string('module'))
+    elif isinstance(executable, str):
+        command = tuple(shlex.split(executable))
+    else:
+        command = r.strings('executable')
+    if not command:
+        r.fail(r.key('executable'), 'a command', executable)
+    _check_variables(r, r.key('executable'), list(command))
+    params = r.child('parameters', {})
+    for key, value in params.data.items():
+        ok = _scalar(value) or (isinstance(value, list) and value and all(
+            _scalar(v) for v in value))
+        if not isinstance(key, str) or not ok:
+            params.fail(params.key(str(key)), 'a scalar or a list of scalars', value)
+        _check_variables(params, params.key(key), value)
+    files = r.strings('params_files', [])
+    for i, path in enumerate(files):
+        if not (stack_dir / path).is_file():
+            r.fail(f'{r.key("params_files")}[{i}]', 'an existing file (relative to the stack '
+                   'file)', path)
+    remap = r.child('remappings', {})
+    for key, value in remap.data.items():
+        if not isinstance(key, str) or not isinstance(value, str):
+            remap.fail(remap.key(str(key)), 'a name to remap to', value)
+    restart = r.string('restart', 'never', choices=RESTART)
+    max_restarts = r.number('max_restarts', 3, lo=0, hi=100)
+    if max_restarts != int(max_restarts):
+        r.fail(r.key('max_restarts'), 'an integer', max_restarts)
+    enabled_if = r.raw('enabled_if', None)
+    if enabled_if is not None:
+        enabled_if = r.string('enabled_if', choices=VARIABLES)
+    return NodeSpec(name, command, dict(params.data),
+                    tuple(str(stack_dir / p) for p in files), tuple(remap.data.items()),
+                    restart, int(max_restarts), enabled_if)
+
+
+def load_stack(path: str | Path) -> Stack:
+    """Read and check a stack description; raises ConfigError (`<file>: <key>: ...`)."""
+    path = Path(path)
+    r = Reader(path, load_yaml(path))
+    d = Settings()
+    o = r.child('orchestrator', {})
+    settings = Settings(
+        ready_timeout_s=o.number('ready_timeout_s', d.ready_timeout_s, lo=0.1, hi=3600.0),
+        episode_timeout_s=o.number('episode_timeout_s', d.episode_timeout_s, lo=0.1,
+                                   hi=86400.0),
+        connected_topics=o.strings('connected_topics', list(d.connected_topics)),
+        tail_wait_s=o.number('tail_wait_s', d.tail_wait_s, lo=0.0, hi=60.0),
+        settle_s=o.number('settle_s', d.settle_s, lo=0.0, hi=60.0))
+    o.done()
+    nodes = []
+    for node in r.items('nodes'):
+        spec = _node(node, path.parent)
+        node.done()
+        if any(n.name == spec.name for n in nodes):
+            node.fail(node.key('name'), 'a name no other node has', spec.name)
+        nodes.append(spec)
+    if not nodes:
+        r.fail('nodes', 'at least one node', [])
+    r.done()
+    return Stack(path, settings, tuple(nodes))
+
+
+def _resolve(value: Any, variables: dict[str, Any]) -> Any:
+    """`value` with its `${...}` replaced (a whole-value variable keeps its type)."""
+    if isinstance(value, list):
+        return [_resolve(v, variables) for v in value]
+    if not isinstance(value, str):
+        return value
+    whole = _WHOLE_VARIABLE.match(value)
+    if whole:
+        return variables[whole.group(1)]
+    text = {k: '' if v is None else str(v).lower() if isinstance(v, bool) else str(v)
+            for k, v in variables.items()}
+    return Template(value).substitute(text)
+
+
+def enabled(node: NodeSpec, variables: dict[str, Any]) -> bool:
+    """Whether the node runs: no condition, or its variable is set (not None, False or '')."""
+    return node.enabled_if is None or variables[node.enabled_if] not in (None, False, '')
+
+
+def process_spec(node: NodeSpec, variables: dict[str, Any], run_dir: Path) -> ProcessSpec:
+    """The node's command line; writes its params file into `run_dir`."""
+    if node.command[0] == '-m':
+        argv = [sys.executable, *node.command]
+    else:
+        argv = [str(_resolve(a, variables)) for a in node.command]
+    argv += ['--ros-args', '-r', f'__node:={node.name}']
+    for path in node.params_files:
+        argv += ['--params-file', path]
+    params = {k: _resolve(v, variables) for k, v in node.parameters.items()}
+    params = {k: v for k, v in params.items() if v is not None}
+    if params:
+        path = run_dir / f'{node.name}.param.yaml'
+        path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
+        argv += ['--params-file', str(path)]
+    for src, dst in node.remappings:
+        argv += ['-r', f'{src}:={dst}']
+    return ProcessSpec(node.name, tuple(argv), node.restart == 'on-failure', node.max_restarts)
+
+
+def variables_of(args: argparse.Namespace) -> dict[str, Any]:
+    """The stack file's variables from `padai stack up`'s arguments."""
+    rerun = args.rerun or [None]
+    return {'scenario': args.scenario, 'mode': args.mode, 'seed': args.seed,
+            'planner': args.planner, 'checkpoint': args.checkpoint, 'lockstep': args.lockstep,
+            'rerun': rerun[0], 'rerun_path': rerun[1] if len(rerun) > 1 else None,
+            'record': None if args.record is None else str(args.record),
+            'python': sys.executable}
+
+
+def _check_rerun(rerun: list[str] | None) -> None:
+    if rerun is None or rerun == ['spawn'] or (len(rerun) == 2 and rerun[0] == 'save'):
+        return
+    raise ValueError(f'--rerun: expected spawn or save PATH, got {" ".join(rerun)!r}')
+
+
+def _stamp_s(header) -> float:
+    """A header stamp as seconds of simulation time."""
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+class EpisodeRunner:
+    """The orchestrator's own ROS node: waits for a connected graph, runs episodes.
+
+    Every wait is a loop of short spins that also checks the node processes (a crash raises
+    NodeCrashed) and the signal flag (`check_signals`, which raises Interrupted).
+    """
+
+    def __init__(self, domain_id: int, settings: Settings, supervisor: Supervisor,
+                 check_signals: Callable[[], None]):
+        self.domain_id, self.settings = domain_id, settings
+        self.supervisor, self.check_signals = supervisor, check_signals
+
+    def __enter__(self) -> 'EpisodeRunner':
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+
+        from padai_msgs.msg import Decision, EgoState, EpisodeStatus
+        from padai_msgs.srv import ResetEpisode
+
+        self._request, self._running = ResetEpisode.Request, EpisodeStatus.RUNNING
+        self._outcomes = {EpisodeStatus.SUCCESS: 'success', EpisodeStatus.COLLISION: 'collision',
+                          EpisodeStatus.TIMEOUT: 'timeout', EpisodeStatus.OFFROAD: 'offroad'}
+        # Our handlers stay: a signal must stop the whole stack, not just rclpy.
+        rclpy.init(args=[], domain_id=self.domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('padai_stack')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        # Compatible with the STEP publishers, but a deep queue: no step is lost while the
+        # orchestrator is busy elsewhere.
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        self.statuses, self.egos, self.decisions = [], [], []
+        self.subscriptions = {
+            topic: self.node.create_subscription(kind, topic, store.append, qos)
+            for topic, kind, store in ((topics.EPISODE_STATUS, EpisodeStatus, self.statuses),
+                                       (topics.EGO_STATE, EgoState, self.egos),
+                                       (topics.DECISION, Decision, self.decisions))}
+        self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+    def _spin_until(self, done: Callable[[], bool], timeout_s: float,
+                    what: Callable[[], str] | None) -> bool:
+        """Spin until `done()`; False after `timeout_s`, or StackError(`what()`) if given."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.check_signals()
+            self.supervisor.check()
+            if done():
+                return True
+            if time.monotonic() > deadline:
+                if what is None:
+                    return False
+                raise StackError(f'{what()} (after {timeout_s:g} s)')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _missing(self, names: list[str]) -> list[str]:
+        """What keeps the graph from being connected, one phrase each."""
+        node = self.node
+        graph = {name for name, ns in node.get_node_names_and_namespaces() if ns == '/'}
+        out = [f'node {name} not in the graph' for name in names if name not in graph]
+        if not self.reset.service_is_ready():
+            out.append(f'service {topics.RESET_EPISODE} not available')
+        for topic in self.settings.connected_topics:
+            own = self.subscriptions.get(topic)
+            if own is not None and own.get_publisher_count() == 0:
+                out.append(f'no publisher matched on {topic}')
+            elif own is None and node.count_publishers(topic) == 0:
+                out.append(f'no publisher on {topic}')
+            elif own is None and node.count_subscribers(topic) == 0:
+                out.append(f'no subscriber on {topic}')
+        return out
+
+    def wait_ready(self, names: list[str]) -> None:
+        """Block until the graph is connected (module docstring) and has stayed so `settle_s`.
+
+        StackError after `ready_timeout_s`.
+        """
+        since = [None]  # when the graph was last seen connected, after being seen not so
+
+        def settled() -> bool:
+            if self._missing(names):
+                since[0] = None
+                return False
+            since[0] = since[0] or time.monotonic()
+            return time.monotonic() - since[0] >= self.settings.settle_s
+
+        self._spin_until(settled, self.settings.ready_timeout_s,
+                         lambda: 'stack not connected: ' + '; '.join(self._missing(names)))
+
+    def run_episode(self, scenario: str, index: int, mode: str,
+                    seed: int) -> tuple[dict, list[float]]:
+        """One episode: its `runs` entry (as padai.evaluate.run_one) and its plan times [s]."""
+        for store in (self.statuses, self.egos, self.decisions):
+            store.clear()
+        label = f'episode {index} ({mode}, seed {seed})'
+        future = self.reset.call_async(self._request(scenario=scenario, mode=mode, seed=seed))
+        self._spin_until(future.done, self.settings.ready_timeout_s,
+                         lambda: f'{label}: no answer from {topics.RESET_EPISODE}')
+        answer = future.result()
+        if not answer.success:
+            raise StackError(f'{label}: reset refused: {answer.message}')
+
+        def ours() -> list:
+            return [s for s in self.statuses if s.seed == seed and s.mode == mode]
+
+        def terminal():
+            return next((s for s in ours() if s.outcome != self._running), None)
+
+        self._spin_until(lambda: terminal() is not None, self.settings.episode_timeout_s,
+                         lambda: f'{label}: no terminal status on {topics.EPISODE_STATUS} '
+                         f'({len(ours())} statuses so far)')
+        end = terminal()
+        end_s = end.sim_time_s
+        before_s = max((s.sim_time_s for s in ours() if s.sim_time_s < end_s), default=None)
+        # The last steps' ego states and decisions come on topics of their own, maybe later.
+        self._spin_until(lambda: any(_stamp_s(e.header) >= end_s - 1e-9 for e in self.egos) and (
+            before_s is None or not self.decisions
+            or any(_stamp_s(d.header) >= before_s - 1e-9 for d in self.decisions)),
+            self.settings.tail_wait_s, None)
+        speeds = {_stamp_s(e.header): e.speed_mps for e in self.egos
+                  if _stamp_s(e.header) <= end_s + 1e-9}
+        if not speeds:
+            raise StackError(f'{label}: no EgoState on {topics.EGO_STATE}')
+        if end.outcome not in self._outcomes:
+            raise StackError(f'{label}: unknown outcome {end.outcome} on {topics.EPISODE_STATUS}')
+        run = {'index': index, 'mode': mode, 'seed': seed, 'outcome': self._outcomes[end.outcome],
+               'reason': end.reason, 'mean_speed_mps': sum(speeds.values()) / len(speeds),
+               'steps': int(end.step), 'duration_s': end_s,
+               'refused_steps': len({s.step for s in ours() if s.refused})}
+        plan_times = [d.compute_time_s for d in self.decisions
+                      if _stamp_s(d.header) < end_s - 1e-9]
+        return run, plan_times
+
+
+def _say(line: str) -> None:
+    print(f'padai stack: {line}', file=sys.stderr, flush=True)
+
+
+def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[list[float]],
+             wall_s: float) -> dict:
+    from padai.evaluate import EvalConfig, assemble_results
+
+    config = EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes, args.seed)
+    return assemble_results(scenario, config, runs, times, 1, wall_s)
+
+
+def _plan(args: argparse.Namespace):
+    """Check the arguments, stack file and scenario before anything starts (ConfigError).
+
+    Returns the stack, the scenario, the episode jobs, the variables and the enabled nodes.
+    """
+    from padai.evaluate import episode_jobs
+    from padai.scenario import load_scenario
+
+    _check_rerun(args.rerun)
+    if args.episodes < 1:
+        raise ValueError(f'--episodes: expected at least 1, got {args.episodes}')
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ValueError(f'--domain-id: expected 0..232, got {args.domain_id}')
+    stack = load_stack(args.stack or DEFAULT_STACK)
+    scenario = load_scenario(args.scenario)
+    if args.mode is not None and args.mode not in scenario.modes:
+        raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
+                          f'{", ".join(scenario.mode_names)})')
+    modes = scenario.mode_names if args.mode is None else (args.mode,)
+    jobs = episode_jobs(modes, args.episodes, args.seed)
+    variables = variables_of(args)
+    return stack, scenario, jobs, variables, [n for n in stack.nodes if enabled(n, variables)]
+
+
+def up(args: argparse.Namespace) -> int:
+    """`padai stack up`: the whole run; the exit status (0, 1 on failure, 128 + signal)."""
+    from padai.evaluate import format_summary, write_results
+
+    stack, scenario, jobs, variables, nodes = _plan(args)
+    lock = (DomainLock(args.domain_id, None) if args.domain_id is not None
+            else DomainLock.acquire())
+    run_dir = Path(tempfile.mkdtemp(prefix='padai-stack-'))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id), PYTHONUNBUFFERED='1',
+               RCUTILS_COLORIZED_OUTPUT='0')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # for our own node
+    supervisor = Supervisor(run_dir, env, () if lock.fd is None else (lock.fd,), _say)
+    signals = SignalFlag()
+    status, t0 = 1, time.perf_counter()
+    _say(f'ROS_DOMAIN_ID={lock.domain_id}, {len(nodes)} nodes '
+         f'({", ".join(n.name for n in nodes)}), logs in {run_dir}')
+    try:
+        for node in nodes:
+            spec = process_spec(node, variables, run_dir)
+            try:
+                supervisor.start(spec)
+            except OSError as err:
+                raise StackError(f"node '{node.name}': cannot run {spec.argv[0]}: "
+                                 f'{err.strerror}') from None
+        with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check) as runner:
+            runner.wait_ready([n.name for n in nodes])
+            _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
+            runs, times = [], []
+            for k, (index, mode, seed) in enumerate(jobs):
+                run, plan_times = runner.run_episode(args.scenario, index, mode, seed)
+                runs.append(run)
+                times.append(plan_times)
+                _say(f'episode {k + 1}/{len(jobs)}: {mode} seed {seed}: {run["outcome"]} '
+                     f'after {run["duration_s"]:.1f} s ({run["steps"]} steps)')
+        results = _results(scenario, args, runs, times, time.perf_counter() - t0)
+        print(format_summary(results))
+        if args.json is not None:
+            print(f'wrote {write_results(results, args.json)}')
+        status = 0
+    except NodeCrashed as crash:
+        _say(crash.report())
+    except (StackError, OSError) as err:
+        _say(f'error: {err}')
+    except Interrupted as stop:
+        _say(f'{stop}: stopping')
+        status = 128 + stop.signum
+    finally:
+        took = supervisor.shutdown()
+        _say(f'stopped {len(supervisor.children)} nodes in {took:.2f} s')
+        signals.restore()
+        lock.close()
+        if status == 0:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        else:
+            _say(f'logs kept in {run_dir}')
+    return status

@@ -1,0 +1,388 @@
+"""`padai stack up` against dummy nodes: crash reports, shutdown, stack file checks, results."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from padai.cli import build_parser, main
+from padai.config import ConfigError
+from padai.evaluate import EvalConfig, evaluate, load_results
+from padai_ros.stack import DEFAULT_STACK, enabled, load_stack, process_spec, variables_of
+from padai_ros.supervise import DomainLock
+
+pytestmark = pytest.mark.ros
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+# A stand-in for the sim node: serves ResetEpisode and then publishes `steps` + 1 steps
+# (0..steps) of EgoState and EpisodeStatus, 10 ms apart. Step k: ego speed seed + k [m/s],
+# sim time 0.1 k [s]; step 1 is refused; the last step's outcome is success for an even seed,
+# collision for an odd one, and its EgoState comes after its status (topics keep no common
+# order). With `stall`, only step 0 is published. Each reset touches `<marker>`.
+FAKE_SIM = '''
+import sys
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+
+from padai_msgs.msg import EgoState, EpisodeStatus
+from padai_msgs.srv import ResetEpisode
+from padai_ros import qos, topics
+
+
+class FakeSim(Node):
+    def __init__(self):
+        super().__init__('fake_sim')
+        self.steps = self.declare_parameter('steps', 4).value
+        self.stall = self.declare_parameter('stall', False).value
+        self.marker = self.declare_parameter('marker', '').value
+        self.status = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS, qos.STEP)
+        self.ego = self.create_publisher(EgoState, topics.EGO_STATE, qos.STEP)
+        self.create_service(ResetEpisode, topics.RESET_EPISODE, self.reset)
+        self.job, self.k = None, 0
+        self.create_timer(0.01, self.step)
+
+    def reset(self, request, response):
+        self.job, self.k = request, 0
+        if self.marker:
+            Path(self.marker).touch()
+        response.success, response.message = True, f'{request.mode} seed {request.seed}'
+        return response
+
+    def step(self):
+        if self.job is None or (self.stall and self.k > 0):
+            return
+        k, job = self.k, self.job
+        t = 0.1 * k
+        stamp = rclpy.time.Time(nanoseconds=round(t * 1e9)).to_msg()
+        ego = EgoState(speed_mps=float(job.seed + k))
+        ego.header.stamp = stamp
+        status = EpisodeStatus(scenario=job.scenario, mode=job.mode, seed=job.seed, step=k,
+                               sim_time_s=t, refused='no trajectory' if k == 1 else '')
+        status.header.stamp = stamp
+        if k == self.steps:
+            status.outcome = EpisodeStatus.COLLISION if job.seed % 2 else EpisodeStatus.SUCCESS
+            status.reason = 'collision with 7' if job.seed % 2 else 'reached the goal'
+            self.status.publish(status)
+            self.ego.publish(ego)
+            self.job = None
+            return
+        self.ego.publish(ego)
+        self.status.publish(status)
+        self.k += 1
+
+
+rclpy.init(args=sys.argv)
+node = FakeSim()
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    pass
+finally:
+    node.destroy_node()
+    rclpy.try_shutdown()
+'''
+
+# A stand-in for the planner: one Decision per EgoState, stamped alike, computed in
+# (step + 1) ms, so the terminal step's decision (which the in-process evaluation never
+# makes) is there to be left out.
+FAKE_PLANNER = '''
+import sys
+
+import rclpy
+from rclpy.node import Node
+
+from padai_msgs.msg import Decision, EgoState
+from padai_ros import qos, topics
+
+
+class FakePlanner(Node):
+    def __init__(self):
+        super().__init__('fake_planner')
+        self.pub = self.create_publisher(Decision, topics.DECISION, qos.STEP)
+        self.create_subscription(EgoState, topics.EGO_STATE, self.plan, qos.STEP)
+
+    def plan(self, ego):
+        t = ego.header.stamp.sec + ego.header.stamp.nanosec * 1e-9
+        msg = Decision(planner='fake', compute_time_s=1e-3 * (round(t / 0.1) + 1))
+        msg.header = ego.header
+        self.pub.publish(msg)
+
+
+rclpy.init(args=sys.argv)
+node = FakePlanner()
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    pass
+finally:
+    node.destroy_node()
+    rclpy.try_shutdown()
+'''
+
+# A ROS node that ignores SIGINT and SIGTERM and starts a child of its own: only SIGKILL to
+# the process group ends both.
+STUBBORN = '''
+import signal, subprocess, sys
+
+import rclpy
+
+rclpy.init(args=sys.argv)
+node = rclpy.create_node('stubborn')
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # after rclpy.init, which installs its own
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+child = subprocess.Popen(['sleep', '60'])
+while True:
+    rclpy.spin_once(node, timeout_sec=0.1)
+'''
+
+CRASHER = '''
+import sys, time
+time.sleep(0.3)
+print('crasher: the dummy failed on purpose', file=sys.stderr)
+sys.exit(3)
+'''
+
+
+def write_stack(tmp_path, nodes, connected=('/padai/episode/status',), name='stack.yaml'):
+    """A stack file with these node entries (dicts) and short timeouts."""
+    path = tmp_path / name
+    path.write_text(json.dumps({
+        'orchestrator': {'ready_timeout_s': 60.0, 'episode_timeout_s': 60.0,
+                         'connected_topics': list(connected)},
+        'nodes': nodes}))  # JSON is YAML
+    return path
+
+
+def script(tmp_path, name, text):
+    """A dummy node program: the executable entry of a stack file that runs it."""
+    path = tmp_path / f'{name}.py'
+    path.write_text(text)
+    return ['${python}', str(path)]
+
+
+def stack_up(*args):
+    """`padai stack up ARGS` as a process, with stderr captured."""
+    return subprocess.Popen([sys.executable, '-m', 'padai.cli', 'stack', 'up', *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def descendants(pid):
+    """Every process below `pid`, as psutil processes."""
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def alive(procs):
+    """Those of `procs` still running (a zombie, waiting for its parent, does not count)."""
+    out = []
+    for p in procs:
+        try:
+            if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                out.append(p)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+def test_episodes_against_a_fake_sim_give_the_eval_json(tmp_path):
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM)},
+        {'name': 'planner', 'executable': script(tmp_path, 'fake_planner', FAKE_PLANNER)},
+    ], connected=('/padai/episode/status', '/padai/ego/state', '/padai/planning/decision'))
+    out = tmp_path / 'results.json'
+    proc = stack_up('--stack', stack, '--scenario', 'overtake', '--planner', 'constant_speed',
+                    '--episodes', 3, '--seed', 10, '--json', out)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+
+    res = load_results(out)
+    modes = list(res['modes'])
+    assert [(r['index'], r['mode'], r['seed']) for r in res['runs']] == [
+        (0, modes[0], 10), (1, modes[1], 11), (2, modes[2], 12)]
+    for run in res['runs']:
+        # Speeds seed + k over steps k = 0..4: mean seed + 2; the terminal ego state counts.
+        assert run['mean_speed_mps'] == pytest.approx(run['seed'] + 2.0)
+        assert run['steps'] == 4 and run['duration_s'] == pytest.approx(0.4)
+        assert run['refused_steps'] == 1
+        assert run['outcome'] == ('collision' if run['seed'] % 2 else 'success')
+        assert run['reason'] == ('collision with 7' if run['seed'] % 2 else 'reached the goal')
+    assert res['success_rate'] == pytest.approx(2 / 3)
+    assert res['collision_rate'] == pytest.approx(1 / 3)
+    assert res['mean_speed_mps'] == pytest.approx(13.0)  # successful runs only: 12 and 14
+    # Plans of steps 0..3 (1..4 ms) each episode; the terminal step's decision is not a plan.
+    t = res['plan_time_ms']
+    assert t['calls'] == 12 and t['mean'] == pytest.approx(2.5) and t['p50'] == pytest.approx(
+        2.5)
+    assert list(res['per_mode']) == modes[:3]
+    assert res['per_mode'][modes[1]]['collision_rate'] == 1.0
+    assert res['planner'] == 'constant_speed' and res['workers'] == 1
+    assert res['scenario'] == 'overtake' and res['episodes'] == 3 and res['seed'] == 10
+    # The same schema as padai eval, key for key.
+    ref = evaluate(EvalConfig('overtake', 'constant_speed', episodes=1))
+    assert set(res) == set(ref) and set(res['runs'][0]) == set(ref['runs'][0])
+    assert set(res['per_mode'][modes[0]]) == set(ref['per_mode'][modes[0]])
+    assert 'overtake / constant_speed: 3 episodes' in stdout and f'wrote {out}' in stdout
+    # Nodes that stop on SIGINT are gone within the first grace period.
+    took = float(re.search(r'stopped 2 nodes in ([0-9.]+) s', stderr).group(1))
+    assert took < 2.0, stderr
+
+
+def test_crash_is_reported_with_name_code_and_stderr_tail(tmp_path):
+    stack = write_stack(tmp_path, [
+        {'name': 'sleeper', 'executable': ['${python}', '-c', 'import time; time.sleep(60)']},
+        {'name': 'crasher', 'executable': script(tmp_path, 'crasher', CRASHER),
+         'restart': 'on-failure', 'max_restarts': 1},
+    ])
+    t0 = time.monotonic()
+    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    while len(alive(descendants(proc.pid))) < 2:
+        assert proc.poll() is None and time.monotonic() - t0 < 30
+        time.sleep(0.02)
+    children = descendants(proc.pid)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1, stderr
+    assert "node 'crasher' exited with code 3; restart 1 of 1" in stderr
+    assert "node 'crasher' exited with code 3; last lines of its stderr" in stderr
+    assert '  | crasher: the dummy failed on purpose' in stderr
+    assert 'logs kept in' in stderr
+    assert time.monotonic() - t0 < 30
+    assert children and not alive(children)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_every_process_within_5_s(tmp_path, signum):
+    marker = tmp_path / 'reset'
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
+         'parameters': {'stall': True, 'marker': str(marker)}},
+        {'name': 'stubborn', 'executable': script(tmp_path, 'stubborn', STUBBORN)},
+    ])
+    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    deadline = time.monotonic() + 60
+    while not marker.exists():  # the first episode is running, and stalls
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, 'the fake sim was never reset'
+        time.sleep(0.05)
+    children = descendants(proc.pid)
+    assert len(children) >= 3  # sim, stubborn and its sleep
+    t0 = time.monotonic()
+    proc.send_signal(signum)
+    _, stderr = proc.communicate(timeout=10)
+    took = time.monotonic() - t0
+    left = alive(children)
+    print(f'{signal.Signals(signum).name}: everything gone after {took:.2f} s')
+    assert proc.returncode == 128 + signum, stderr
+    assert not left, left
+    assert took < 5.0, stderr
+    assert f'{signal.Signals(signum).name}: stopping' in stderr
+
+
+@pytest.mark.parametrize('text, key', [
+    ('nodes: []', 'nodes: expected at least one node'),
+    ('nodes: [{name: sim}]', 'nodes[0]: expected exactly one of module and executable'),
+    ('nodes: [{name: a, module: m}, {name: a, module: m}]',
+     'nodes[1].name: expected a name no other node has'),
+    ('nodes: [{name: "a-b", module: m}]', 'nodes[0].name: expected a ROS node name'),
+    ('nodes: [{name: a, module: m, restart: sometimes}]', 'nodes[0].restart: expected one of'),
+    ('nodes: [{name: a, module: m, parameters: {seed: "${sed}"}}]',
+     "nodes[0].parameters.seed: expected variables among scenario"),
+    ('nodes: [{name: a, module: m, parameters: {x: {y: 1}}}]',
+     'nodes[0].parameters.x: expected a scalar or a list of scalars'),
+    ('nodes: [{name: a, module: m, enabled_if: viewer}]', 'nodes[0].enabled_if: expected one'),
+    ('nodes: [{name: a, module: m, params_files: [nope.yaml]}]',
+     'nodes[0].params_files[0]: expected an existing file'),
+    ('nodes: [{name: a, module: m, remap: {}}]', 'nodes[0].remap: unknown key'),
+    ('orchestrator: {ready_timeout: 3}\nnodes: [{name: a, module: m}]',
+     'orchestrator.ready_timeout: unknown key'),
+    ('nodes: [{name: a, module: m}]\nnode: []', 'node: unknown key'),
+])
+def test_stack_file_errors_name_the_file_and_the_key(tmp_path, capsys, text, key):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_stack(path)
+    assert str(err.value).startswith(f'{path}: {key}') and '\n' not in str(err.value)
+    # Through the command line: one line, exit status 2, before anything is started.
+    assert main(['stack', 'up', '--stack', str(path)]) == 2
+    stderr = capsys.readouterr().err
+    assert stderr == f'padai stack: error: {err.value}\n'
+
+
+def test_shipped_stack_file(tmp_path):
+    stack = load_stack(DEFAULT_STACK)
+    args = build_parser().parse_args(['stack', 'up', '--seed', '7'])
+    variables = variables_of(args)
+    nodes = [n for n in stack.nodes if enabled(n, variables)]
+    assert [n.name for n in nodes] == ['sim', 'visibility', 'prediction', 'planner']
+    specs = {n.name: process_spec(n, variables, tmp_path) for n in nodes}
+    assert specs['sim'].argv[1:6] == ('-m', 'padai_sim.sim_node', '--ros-args', '-r',
+                                      '__node:=sim')
+    sim = (tmp_path / 'sim.param.yaml').read_text()
+    # Typed values, and no `mode` (unset): the node's default holds.
+    assert 'seed: 7' in sim and 'lockstep: true' in sim and 'mode' not in sim
+    assert 'checkpoint' not in (tmp_path / 'planner.param.yaml').read_text()
+    args = build_parser().parse_args(
+        ['stack', 'up', '--rerun', 'save', 'x.rrd', '--record', 'bags'])
+    assert {'viz', 'record'} <= {n.name for n in stack.nodes if enabled(n, variables_of(args))}
+
+
+def test_other_commands_do_not_import_rclpy():
+    code = ('import sys; from padai.cli import build_parser; build_parser(); '
+            "assert 'rclpy' not in sys.modules")
+    subprocess.run([sys.executable, '-c', code], check=True, env=dict(os.environ))
+
+
+def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):
+    env = dict(os.environ, PADAI_ROS_DOMAIN_FIRST='50', PADAI_ROS_DOMAIN_LAST='51',
+               PADAI_ROS_DOMAIN_LOCK_DIR=str(tmp_path))
+    script = [str(REPO_ROOT / 'scripts' / 'with_ros_domain.sh'), 'sh', '-c',
+              'echo $ROS_DOMAIN_ID; exec sleep 30']
+    holder = subprocess.Popen(script, env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        held = int(holder.stdout.readline())
+        lock = DomainLock.acquire(env)
+        assert {lock.domain_id, held} == {50, 51}
+        with pytest.raises(RuntimeError, match='all ROS domain ids 50..51 are held'):
+            DomainLock.acquire(env)
+        lock.close()
+        again = DomainLock.acquire(env)  # free again
+        assert again.domain_id == lock.domain_id
+        again.close()
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+# One rerun: now and then a step's message is lost between the nodes (a discovery race on the
+# sim/planner side, not the orchestrator's) and the sim brakes for that step after its
+# lockstep timeout; the first assertion below names that case.
+@pytest.mark.slow
+@pytest.mark.flaky(reruns=1)
+def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
+    """The real nodes in lockstep drive the episode padai eval drives, decision for decision."""
+    out = tmp_path / 'stack.json'
+    args = ['--scenario', 't_intersection', '--planner', 'constant_speed', '--seed', 3,
+            '--episodes', 1]
+    proc = stack_up(*args, '--json', out)
+    _, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 0, stderr
+    ros = load_results(out)
+    ref = evaluate(EvalConfig('t_intersection', 'constant_speed', episodes=1, seed=3))
+    (run,), (want,) = ros['runs'], ref['runs']
+    assert run['refused_steps'] == 0, f'a step got no trajectory in time: {run}'
+    assert run['mean_speed_mps'] == pytest.approx(want['mean_speed_mps'], abs=1e-9)
+    assert {k: v for k, v in run.items() if k != 'mean_speed_mps'} == {
+        k: v for k, v in want.items() if k != 'mean_speed_mps'}
+    assert ros['plan_time_ms']['calls'] == ref['plan_time_ms']['calls'] == run['steps']
