@@ -77,11 +77,8 @@ class VizNode(Node):
         rl.log_visible_region(self.rec, polygon, origin)
 
     def _step(self, inputs: StepInputs, name: str, msg, then) -> None:
-        stamp_ns = convert.nanoseconds(msg.header.stamp)
-        inputs.put(name, stamp_ns, msg)
-        got = inputs.complete(stamp_ns)
+        got = inputs.put(name, convert.nanoseconds(msg.header.stamp), msg)
         if got is not None:
-            inputs.pop_through(stamp_ns)
             self.at(msg.header.stamp)
             then(got)
 

@@ -4,6 +4,9 @@ planner:
   ros__parameters:
     # padai | emp | rsa | constant_speed
     planner: 'padai'
+    # build the planner for this scenario at start-up, so that the first step does not wait for
+    # the model to load ('': at the first step of each new scenario)
+    scenario: ''
     # the policy for planner:=padai ('': the shipped one of the episode's scenario,
     # models/<scenario>/policy.pt)
     checkpoint: ''

@@ -28,6 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 import padai
 from padai.planners import make_planner
+from padai.planners.base import summarize
 from padai.planners.padai_planner import PadaiPlanner
 from padai.predictor import GivenPredictor
 from padai.sim import EgoState, Observation
@@ -46,6 +47,9 @@ REPO = FilePath(padai.__file__).resolve().parents[2]
 @dataclass(frozen=True)
 class PlannerParams:
     planner: str = param('padai', 'padai | emp | rsa | constant_speed')
+    scenario: str = param('', "build the planner for this scenario at start-up, so that the "
+                          "first step does not wait for the model to load ('': at the first "
+                          'step of each new scenario)')
     checkpoint: str = param('', "the policy for planner:=padai ('': the shipped one of the "
                             "episode's scenario, models/<scenario>/policy.pt)")
     backend: str = param('onnx', 'padai policy inference: onnx or torch')
@@ -60,19 +64,18 @@ STOP_FIELDS = {'target_speed_mps': 0.0, 'target_lateral_offset_m': 0.0, 'num_can
                'rss_verdict': pm.Decision.NOT_CHECKED, 'risky': True, 'trigger': ''}
 
 
+VERDICTS = {None: pm.Decision.NOT_CHECKED, True: pm.Decision.SAFE, False: pm.Decision.UNSAFE}
+
+
 def decision_fields(planner, traj: Trajectory) -> dict:
-    """The content of the Decision message after `planner.plan` returned `traj` (also used by
-    tests on the in-process planner, so both sides describe a step the same way)."""
-    runner = getattr(planner, 'runner', None)
-    if isinstance(planner, PadaiPlanner) and runner is not None:
-        last = planner.decisions[-1]
-        return {'target_speed_mps': float(last.v_target_mps),
-                'target_lateral_offset_m': float(last.d_target_m), 'num_candidates': 1,
-                'rss_verdict': pm.Decision.SAFE if runner.verdict.safe else pm.Decision.UNSAFE,
-                'risky': bool(runner.risky), 'trigger': runner.reason}
-    return {'target_speed_mps': float(traj.v_mps[-1]), 'target_lateral_offset_m': 0.0,
-            'num_candidates': 1, 'rss_verdict': pm.Decision.NOT_CHECKED, 'risky': False,
-            'trigger': ''}
+    """The content of the Decision message after `planner.plan` returned `traj` (the core's
+    `summarize`; tests use it on the in-process planner, so both sides describe a step the
+    same way)."""
+    s = summarize(planner, traj)
+    return {'target_speed_mps': s.target_speed_mps,
+            'target_lateral_offset_m': s.target_lateral_offset_m,
+            'num_candidates': len(s.candidates), 'rss_verdict': VERDICTS[s.safe],
+            'risky': s.risky, 'trigger': s.trigger}
 
 
 class PlannerNode(Node):
@@ -87,7 +90,6 @@ class PlannerNode(Node):
             self.given = GivenPredictor()
             inputs.append('predictions')
         self.inputs = StepInputs(tuple(inputs))
-        self.last_planned_ns = -1
         self.newest_ego: tuple[int, float, pm.EgoState] | None = None  # ns, wall, msg
         self.newest_perception_ns = -1
         self.scenario = None
@@ -105,6 +107,8 @@ class PlannerNode(Node):
             self.create_subscription(kind, topic, guarded(self, topic, self.collector(name)),
                                      qos.STEP)
         self.create_timer(0.05, self.check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self.p.scenario:
+            self.make(self.p.scenario)
 
     def make(self, scenario_name: str):
         """The planner for an episode of this scenario (built once per scenario)."""
@@ -128,20 +132,17 @@ class PlannerNode(Node):
             if name == 'ego':
                 self.newest_ego = (ns, time.monotonic(), msg)
             elif name in ('region', 'agents'):
-                self.newest_perception_ns = max(self.newest_perception_ns, ns)
-            if ns <= self.last_planned_ns and name != 'status':
-                return  # answered already (a stop after a timeout); too late now
-            self.inputs.put(name, ns, msg)
-            got = self.inputs.complete(ns)
-            if got is not None and ns > self.last_planned_ns:
-                self.inputs.pop_through(ns)
-                self.plan(ns, got)
+                self.newest_perception_ns = ns
+            got = self.inputs.put(name, ns, msg)  # None for a step answered already
+            if got is not None:
+                self.plan(got)
         return put
 
-    def plan(self, ns: int, got: dict) -> None:
-        self.last_planned_ns = ns
+    def plan(self, got: dict) -> None:
         t0 = time.perf_counter()
         status = got['status']
+        if status.outcome != pm.EpisodeStatus.RUNNING:
+            return  # the episode is over: nothing to drive
         if status.step == 0 or self.planner is None or status.scenario != self.scenario:
             self.planner = self.make(status.scenario)
             self.scenario = status.scenario
@@ -170,13 +171,13 @@ class PlannerNode(Node):
         if self.newest_ego is None:
             return
         ns, arrived, msg = self.newest_ego
-        if ns <= self.last_planned_ns:
+        if ns <= self.inputs.done_ns:
             return
         late = ns - self.newest_perception_ns > self.p.stale_after_s * 1e9
         waited = time.monotonic() - arrived > self.p.input_timeout_s
         if not (late or waited):
             return
-        self.last_planned_ns = ns
+        self.inputs.mark_done(ns)
         ego = ego_state_from_msg(msg)
         why = (f'perception is {(ns - self.newest_perception_ns) / 1e9:.2f} s old' if late
                else f'inputs incomplete after {self.p.input_timeout_s} s')

@@ -54,11 +54,8 @@ class PredictionNode(Node):
 
     def collector(self, name: str):
         def put(msg) -> None:
-            ns = nanoseconds(msg.header.stamp)
-            self.inputs.put(name, ns, msg)
-            got = self.inputs.complete(ns)
+            got = self.inputs.put(name, nanoseconds(msg.header.stamp), msg)
             if got is not None:
-                self.inputs.pop_through(ns)
                 self.predict(got)
         return put
 

@@ -378,46 +378,25 @@ def log_world_step(rec, step, sensor_xy: np.ndarray, ego_size_m: tuple[float, fl
 
 
 class LoggingPlanner:
-    """Wraps a planner: every plan call logs the world the simulator is in, the observation's
-    predictions and the plan; every `decision_every_s` also the candidate primitives the
-    scenario's end-condition space offers (an `n_speeds` x `n_offsets` lattice) and the RSS
-    verdicts of the candidates and of the plan (the safety mechanism on the planner's own
-    predictor, or constant velocity)."""
+    """Wraps a planner: every plan call logs the world the simulator is in, the predictions of
+    the observed agents (the planner's own predictor, or constant velocity for planners that
+    keep theirs inside), the plan, and what the planner says it decided (`summarize`): its
+    target, its RSS verdict (none for planners that do not check) and the candidates it
+    considered (Pad-AI: the primitive the policy proposed, red when the mechanism refused or
+    terminated it)."""
 
-    def __init__(self, rec, sim, planner, decision_every_s: float = 1.0, n_speeds: int = 4,
-                 n_offsets: int = 3):
+    def __init__(self, rec, sim, planner):
         from padai.predictor import ConstantVelocityPredictor
-        from padai.safety import SafetyMechanism
 
         self.rec, self.sim, self.inner = rec, sim, planner
         self.name = planner.name
         self.predictor = getattr(planner, 'predictor', None) or ConstantVelocityPredictor()
-        self.mechanism = SafetyMechanism(self.predictor)
-        self.every_s, self.lattice = decision_every_s, (n_speeds, n_offsets)
-        self._next_s = 0.0
 
     def reset(self, scenario) -> None:
         self.inner.reset(scenario)
-        self._next_s = 0.0
-
-    def _candidates(self, obs) -> list[tuple[Trajectory, bool]]:
-        from padai.env import route_speed_limit_mps
-        from padai.smp import EndConditions, frenet_state, generate
-
-        end = EndConditions.of(obs.scenario, route_speed_limit_mps(obs.road))
-        path, spec = obs.road.route_path, obs.scenario.ego
-        state = frenet_state(obs.ego, path)
-        out = []
-        for v in np.linspace(*end.v_range_mps, self.lattice[0]):
-            for d in np.unique(np.linspace(*end.d_range_m, self.lattice[1])):
-                prim = generate(state, float(v), float(d), path, obs.t_s, spec.limits)
-                traj = prim.trajectory()
-                safe = prim.infeasible is None and self.mechanism.check(
-                    traj, obs, spec.length_m, spec.width_m).safe
-                out.append((traj, safe))
-        return out
 
     def plan(self, obs) -> Trajectory:
+        from padai.planners.base import summarize
         from padai.smp import SmpConfig
 
         t0 = time.perf_counter()
@@ -428,24 +407,11 @@ class LoggingPlanner:
                        (spec.length_m, spec.width_m))
         log_predictions(rec, self.predictor.predict(obs.agents, obs.t_s, SmpConfig().horizon_s,
                                                     obs.scenario.dt_s, observation=obs))
-        decide = obs.t_s >= self._next_s - 1e-6
-        log_plan(rec, traj, self._candidates(obs) if decide else None)
-        if decide:
-            self._next_s = obs.t_s + self.every_s
-            verdict = self.mechanism.check(traj, obs, spec.length_m, spec.width_m)
-            trigger = '' if verdict.safe else f'agent {verdict.agent_id}: {verdict.rule}'
-            log_decision(rec, verdict.safe, trigger, float(traj.v_mps[-1]), plan_s,
-                         detail=self.name)
-        else:
-            log_decision_time(rec, plan_s)
+        summary = summarize(self.inner, traj)
+        log_plan(rec, traj, summary.candidates or None)
+        log_decision(rec, summary.safe, summary.trigger, summary.target_speed_mps, plan_s,
+                     detail=self.name)
         return traj
-
-
-def log_decision_time(rec, compute_time_s: float) -> None:
-    """The planning time of a plan call that is not a decision [s] (shown in ms)."""
-    import rerun as rr
-
-    rec.log('series/plan_time/ms', rr.Scalars(1e3 * compute_time_s))
 
 
 def log_episode(rec, sim, planner, mode: str | None = None, seed: int = 0,

@@ -183,6 +183,7 @@ class PrimitiveRunner:
         self.decel_mps2 = (mechanism.params.brake_min_mps2 if mechanism
                            else ego.limits.fallback_decel_mps2)
         self.trajectory: Trajectory = primitive.trajectory()
+        self.proposed = self.trajectory  # the primitive, kept after a termination
         self.risky = False  # refused or terminated by the mechanism
         self.reason = ''  # '' or why it is not (any longer) executed (infeasible, RSS)
         self.verdict = SafetyVerdict(True)  # the one that terminated it, or the last safe one

@@ -83,36 +83,44 @@ def guarded(node: Node, topic: str, callback: Callable[[Any], None]) -> Callable
 
 
 class StepInputs:
-    """The latest message of each input topic, and which inputs are complete for one stamp.
+    """The messages of each input topic by stamp, and the steps whose inputs are complete.
 
     Nodes that need several inputs of the same simulation step (`header.stamp` in integer
-    nanoseconds) put each message here and act when `complete(stamp)` says all are in.
-    Messages older than the newest complete step are dropped.
+    nanoseconds) `put` each message here; `put` returns the step's messages (by input name)
+    once all are in, once per step. A stamp equal to the newest step acted on (a step the sim
+    published again) is ignored; an older one means the sim started a new episode, and
+    everything held is forgotten. At most `keep` incomplete steps are held.
     """
 
     def __init__(self, names: tuple[str, ...], keep: int = 20):
         self.names = names
         self.keep = keep
         self.by_stamp: dict[int, dict[str, Any]] = {}
+        self.done_ns = -1  # the newest step acted on
 
-    def put(self, name: str, stamp_ns: int, msg: Any) -> None:
-        self.by_stamp.setdefault(stamp_ns, {})[name] = msg
+    def put(self, name: str, stamp_ns: int, msg: Any) -> dict[str, Any] | None:
+        if stamp_ns == self.done_ns:
+            return None
+        if stamp_ns < self.done_ns:
+            self.clear()
+        got = self.by_stamp.setdefault(stamp_ns, {})
+        got[name] = msg
         while len(self.by_stamp) > self.keep:
             del self.by_stamp[min(self.by_stamp)]
-
-    def complete(self, stamp_ns: int) -> dict[str, Any] | None:
-        got = self.by_stamp.get(stamp_ns, {})
         if all(n in got for n in self.names):
+            self.mark_done(stamp_ns)
             return got
         return None
 
-    def pop_through(self, stamp_ns: int) -> None:
-        """Forget every step up to and including `stamp_ns`."""
+    def mark_done(self, stamp_ns: int) -> None:
+        """The step at `stamp_ns` was acted on: forget it and every older one."""
+        self.done_ns = stamp_ns
         for s in [s for s in self.by_stamp if s <= stamp_ns]:
             del self.by_stamp[s]
 
     def clear(self) -> None:
         self.by_stamp.clear()
+        self.done_ns = -1
 
 
 @functools.lru_cache(maxsize=8)

@@ -1,6 +1,5 @@
 """Rerun logging: in-process episodes of every scenario saved as .rrd and read back."""
 
-import math
 import shutil
 import subprocess
 import sys
@@ -15,14 +14,21 @@ from padai.sim import Simulator
 
 # Scenario, mode with hidden agents, seed, planner, and how long to log [s].
 EPISODES = [('overtake', 'late', 1, 'emp', 2.5),
-            ('t_intersection', 'early', 1, 'constant_speed', 4.0),
+            ('t_intersection', 'early', 1, 'padai', 4.0),
             ('crossroad', 'both', 1, 'constant_speed', 6.0)]
 
 STATIC = ['/world/map/centerlines', '/world/map/edges', '/world/buildings']
 TIMED = ['/world/ego', '/world/agents/observed', '/world/agents/hidden',
          '/world/visibility/area', '/world/visibility/boundary', '/world/predictions',
-         '/world/plan/chosen', '/world/plan/candidates', '/decision/rss', '/decision/episode',
-         '/series/speed/ego', '/series/speed/target', '/series/plan_time/ms', '/series/rss/safe']
+         '/world/plan/chosen', '/decision/rss', '/decision/episode', '/series/speed/ego',
+         '/series/speed/target', '/series/plan_time/ms']
+REPO = Path(__file__).resolve().parents[2]
+
+
+def planner_of(name):
+    if name == 'padai':
+        return make_planner('padai', str(REPO / 'models/t_intersection/policy.pt'))
+    return make_planner(name)
 
 
 @pytest.fixture(scope='module', params=EPISODES, ids=[e[0] for e in EPISODES])
@@ -33,14 +39,14 @@ def logged(request, tmp_path_factory):
     sim = Simulator(load_scenario(scenario))
     rec, viewer = rl.open_recording(rl.RerunSink('save', path=str(path)), rl.blueprint(sim.road))
     assert viewer is None
-    record = rl.log_episode(rec, sim, make_planner(planner), mode, seed, until_s=until_s)
+    record = rl.log_episode(rec, sim, planner_of(planner), mode, seed, until_s=until_s)
     rec.flush()
     rec.disconnect()
-    return record, rl.read_rrd(path), path
+    return record, rl.read_rrd(path), path, planner
 
 
 def test_entities_are_there_static_map_and_timed_streams(logged):
-    record, entities, _ = logged
+    record, entities, _, _ = logged
     for path in STATIC:
         assert path in entities, path
         assert all('sim_time' not in b.schema.names for b in entities[path]), path
@@ -54,7 +60,7 @@ def test_entities_are_there_static_map_and_timed_streams(logged):
 def test_hidden_agents_are_logged_apart_from_observed_ones(logged):
     """At every step the hidden entity holds exactly the ground-truth agents the ego does not
     see (red wireframes labelled 'hidden'), the observed one exactly those it sees."""
-    record, entities, _ = logged
+    record, entities, _, _ = logged
     truth = {round(st.t_s, 3): st for st in record.steps}
     n_hidden = 0
     for kind in ('observed', 'hidden'):
@@ -78,22 +84,26 @@ def test_rrd_verifies_with_the_cli(logged):
     exe = shutil.which('rerun')
     if exe is None:
         pytest.skip('no rerun executable on PATH')
-    _, _, path = logged
+    _, _, path, _ = logged
     done = subprocess.run([exe, 'rrd', 'verify', str(path)], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr
 
 
-def test_candidates_and_verdicts_at_each_decision(logged):
-    record, entities, _ = logged
-    decisions = math.floor(record.steps[-1].t_s - 1e-6) + 1  # one a second from t = 0
-    assert len(rl.column(entities['/world/plan/candidates'], 'sim_time')) == decisions
-    texts = rl.column(entities['/decision/rss'], 'TextLog:text')
-    assert len(texts) == decisions and all(t[0].startswith('RSS ') for t in texts)
-    # The 4 speeds x 3 offsets lattice; one offset where the scenario allows only one.
-    offsets = len(set(load_scenario(record.scenario).ego.lateral_offset_range_m))
-    strips = rl.column(entities['/world/plan/candidates'], 'LineStrips3D:strips')
-    assert [len(s) for s in strips] == [4 * (3 if offsets == 2 else 1)] * decisions
+def test_candidates_and_verdicts_are_the_planners_own(logged):
+    """Pad-AI logs the primitive its policy proposed and the mechanism's verdict at every plan
+    call; planners that do not check RSS log no verdict and no candidates."""
+    record, entities, _, planner = logged
+    texts = [t[0] for t in rl.column(entities['/decision/rss'], 'TextLog:text')]
+    assert len(texts) == len(record.steps) - 1  # one per plan call
+    if planner == 'padai':
+        assert all(t.startswith(('RSS safe', 'RSS UNSAFE')) for t in texts)
+        strips = rl.column(entities['/world/plan/candidates'], 'LineStrips3D:strips')
+        assert [len(s) for s in strips] == [1] * len(texts)
+        assert '/series/rss/safe' in entities
+    else:
+        assert all(t.startswith('RSS not checked') for t in texts)
+        assert '/world/plan/candidates' not in entities
 
 
 def test_padai_rerun_command_writes_an_rrd(tmp_path):

@@ -101,6 +101,8 @@ class NodeStack:
         assert future.result().success, future.result().message
 
     def run_episode(self, timeout_s: float = 120.0) -> list:
+        """The episode's statuses, one per step (the sim publishes a step again when its
+        trajectory is late, e.g. while the planner loads its model)."""
         self.spin_until(lambda: bool(self.statuses) and self.statuses[-1].outcome != 0,
                         timeout_s, 'end of episode')
-        return list(self.statuses)
+        return list({s.step: s for s in reversed(self.statuses)}.values())[::-1]

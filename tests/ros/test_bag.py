@@ -414,9 +414,11 @@ def record_live_run(ros, bag_path, planner, scenario, mode, seed):
             spin_until_matched(stack, stack.nodes.values(), recorded)
             stack.reset(scenario, mode, seed)
             steps = len(stack.run_episode())
-            # Per step: /clock, 4 stamped world messages and the decision; map, buildings once.
-            stack.spin_until(lambda: len(stack.decisions) == steps
-                             and recorder.writer.message_count == 6 * steps + 2, 10.0,
+            # Per step: /clock, 4 stamped world messages and the decision (none for the
+            # terminal step: the planner does not drive a finished episode); map, buildings.
+            # (More when the sim published a step again while the planner loaded its model.)
+            stack.spin_until(lambda: len(stack.decisions) == steps - 1
+                             and recorder.writer.message_count >= 6 * steps + 1, 10.0,
                              'the last decision and every message in the bag')
             decisions = list(stack.decisions)
         finally:
@@ -447,6 +449,8 @@ def replay_open_loop(ros, bag_path, planner):
             assert set(replayer.topics) == set(world) and not replayer.warnings
             spin_until_matched(stack, [node], world)
             visibility = stack.nodes['visibility']
+            from padai_ros.bag_io import read_messages
+            total = sum(m.topic == topics.EPISODE_STATUS for m in read_messages(bag_path))
             inputs = {}  # step stamp (sec, nanosec) -> its stamped inputs published
             for message in iter(replayer.publish_next, None):
                 if message.topic == topics.STATIC_OCCLUDERS:  # latched: wait for it to land
@@ -459,7 +463,8 @@ def replay_open_loop(ros, bag_path, planner):
                 inputs[stamp] = inputs.get(stamp, 0) + 1
                 if inputs[stamp] == len(step_topics):
                     assert visibility.buildings is not None, 'a step before the buildings'
-                    steps = sum(n == len(step_topics) for n in inputs.values())
+                    steps = min(sum(n == len(step_topics) for n in inputs.values()),
+                                total - 1)  # no decision for the terminal step
                     stack.spin_until(lambda: len(stack.decisions) >= steps, 10.0,
                                      f'the decision of step {steps - 1}')
             return list(stack.decisions), len(inputs)
@@ -498,6 +503,6 @@ def test_open_loop_replay_makes_the_live_decisions(ros, tmp_path, planner, scena
     open_loop, steps = replay_open_loop(ros, bag_path, planner)
     print(f'{len(live)} steps ({sum(d.risky for d in live)} risky): live run '
           f'{recorded_s:.1f} s, open-loop replay {time.monotonic() - started - recorded_s:.1f} s')
-    assert len(live) == steps > 10
+    assert len(live) == steps - 1 > 10
     assert [decision_key(d) for d in open_loop] == [decision_key(d) for d in live]
     assert [decision_key(d) for d in in_bag] == [decision_key(d) for d in live]

@@ -290,3 +290,18 @@ def test_a_plain_rclpy_node_drives_the_ego_with_nav_path():
         other.destroy_node()
     assert convert.OUTCOMES[statuses[-1].outcome] is Outcome.SUCCESS, statuses[-1].reason
     assert sum(bool(s.refused) for s in statuses) <= 2  # the start may be off the 8 m/s plan
+
+
+def test_episodes_back_to_back_each_match_in_process():
+    """A reset takes simulation time back to 0: the nodes must start over, not wait for later
+    stamps."""
+    with NodeStack('rsa') as stack:
+        stack.wait_connected(4)
+        for mode, seed in (('early', 7), ('none', 8)):
+            record, fields = in_process('rsa', 't_intersection', mode, seed)
+            stack.reset('t_intersection', mode, seed)
+            statuses = stack.run_episode(60.0)
+            assert statuses[-1].step == len(record.steps) - 1
+            assert convert.OUTCOMES[statuses[-1].outcome] is record.outcome
+            assert [d.target_speed_mps for d in stack.decisions] == pytest.approx(
+                [f['target_speed_mps'] for f in fields], abs=1e-9)

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from padai.env import action_primitive, EnvConfig, policy_observation, route_speed_limit_mps
+from padai.planners.base import StepSummary
 from padai.predictor import ConstantVelocityPredictor, Predictor
 from padai.safety import PrimitiveRunner, SafetyMechanism
 from padai.scenario import Scenario
@@ -149,6 +150,16 @@ class PadaiPlanner:
             self._next_s = round(obs.t_s + self._every_s, 9)
             return self.runner.trajectory
         return self.runner.update(obs)
+
+    def summary(self, trajectory: Trajectory) -> StepSummary:
+        """The running decision: its end conditions, the mechanism's verdict on it, and the
+        primitive the policy proposed (the one candidate) with that verdict."""
+        if self.runner is None:
+            return StepSummary(float(trajectory.v_mps[-1]), 0.0, None, False, '')
+        last, run = self.decisions[-1], self.runner
+        safe = None if self.mechanism is None else bool(run.verdict.safe)
+        return StepSummary(float(last.v_target_mps), float(last.d_target_m), safe,
+                           bool(run.risky), run.reason, ((run.proposed, not run.risky),))
 
     def _decide(self, obs: Observation) -> None:
         t0 = time.perf_counter()
