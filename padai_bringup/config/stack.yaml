@@ -39,6 +39,7 @@ nodes:
     parameters:
       planner: ${planner}
       checkpoint: ${checkpoint}
+      scenario: ${scenario}     # load the model before the first episode
       use_sim_time: true
   - name: viz
     module: padai_bringup.viz_node

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-
 from pathlib import Path as FilePath
 
 from geometry_msgs.msg import Point
@@ -26,10 +25,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
-import padai
 from padai.planners import make_planner
 from padai.planners.base import summarize
-from padai.planners.padai_planner import PadaiPlanner
+from padai.planners.padai_planner import PadaiPlanner, shipped_policy
 from padai.predictor import GivenPredictor
 from padai.sim import EgoState, Observation
 from padai.trajectory import Trajectory
@@ -39,9 +37,6 @@ from padai_ros.convert import (ego_state_from_msg, nanoseconds, observed_agents_
                                trajectory_msg, visible_region_from_msg)
 from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
                             spin_node)
-
-
-REPO = FilePath(padai.__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)
@@ -116,9 +111,7 @@ class PlannerNode(Node):
             p = self.p
             if p.planner == 'padai':
                 sc, _ = scenario_and_road(scenario_name)
-                ckpt = FilePath(p.checkpoint or f'models/{sc.name}/policy.pt')
-                if not ckpt.is_absolute() and not ckpt.exists():
-                    ckpt = REPO / ckpt  # the shipped models, wherever the node runs
+                ckpt = FilePath(p.checkpoint) if p.checkpoint else shipped_policy(sc.name)
                 predictor = self.given if self.given is not None else p.predictions
                 self.planners[scenario_name] = PadaiPlanner(str(ckpt), predictor, p.backend)
             else:

@@ -10,7 +10,8 @@ registered planner that needs no checkpoint is evaluated (`padai.evaluate`, one 
 episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and episodes per
 minute, which on one core is the throughput of one `padai eval` worker. Last, the Pad-AI
 planner's time per decision (observation, policy, primitive, safety check) and per plan call,
-with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
+with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped). And the
+ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks.
 """
 
 from __future__ import annotations
@@ -143,17 +144,51 @@ def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
     print('target: decision p99 < 5 ms on one core')
 
 
+def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
+    """The ROS stack in real time (`padai stack up --realtime`, Pad-AI on the crossroad, the
+    nodes as processes on every core): wall time from the sim's step to the trajectory
+    stamped with it, p50/p99 over about `ticks` ticks (15 s episodes at 10 Hz)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    episodes = max(1, round(ticks / 150))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = f'{tmp}/rt.json'
+        cmd = [sys.executable, '-m', 'padai.cli', 'stack', 'up', '--scenario', 'crossroad',
+               '--planner', 'padai', '--realtime', '--episodes', str(episodes), '--seed',
+               '1000', '--json', out]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60 + 30 * episodes,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
+                              else None)
+        if done.returncode != 0:
+            print(f'ROS real-time bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
+            return
+        res = json.loads(open(out).read())
+    lat = res['tick_latency_ms']
+    print(f'ROS stack, real time (crossroad, padai, {episodes} episodes, all cores): sim tick '
+          f'-> trajectory p50 {lat["p50_ms"]:.1f} ms, p95 {lat["p95_ms"]:.1f} ms, p99 '
+          f'{lat["p99_ms"]:.1f} ms, max {lat["max_ms"]:.1f} ms over {lat["answered"]} ticks '
+          f'({lat["unanswered"]} unanswered); success {100 * res["success_rate"]:.0f} %')
+    print('target: p99 < 30 ms')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
     parser.add_argument('--eval-episodes', type=int, default=2,
                         help='episodes per mode for the planner timings')
+    parser.add_argument('--ros-ticks', type=int, default=1000,
+                        help='ticks of the ROS real-time latency run (0: skip it)')
     parser.add_argument('--padai-checkpoint', default=None,
                         help='policy of the padai planner timings (default: the shipped ones)')
     args = parser.parse_args(argv)
+    cores = None
     if hasattr(os, 'sched_setaffinity'):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {sorted(cores)[0]})
     print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
           f'python {platform.python_version()}, numpy {np.__version__}; pinned to one core')
     rows = []
@@ -173,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
     bench_planners(args.eval_episodes)
     bench_padai(args.eval_episodes, args.padai_checkpoint)
+    if args.ros_ticks > 0:
+        bench_ros_realtime(args.ros_ticks, cores)
     return 0
 
 

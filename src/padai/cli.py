@@ -1,4 +1,4 @@
-"""The `padai` command line: scenarios, render, simulate, demo, eval, report and stack."""
+"""The `padai` command line: scenarios, render, simulate, demo, eval, report, rerun, stack, ..."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from padai import rerun_log
 from padai.config import ConfigError
 
 
@@ -224,6 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='default: the checkpoint path with suffix .onnx (where the padai '
                    'planner looks)')
     p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser('rerun', help='log one episode to Rerun (a viewer or an .rrd file)')
+    rerun_log.add_arguments(p)
+    p.set_defaults(fn=rerun_log.cmd_rerun)
 
     p = sub.add_parser('stack', help='the ROS 2 stack: its nodes as processes, episodes')
     stack = p.add_subparsers(dest='stack_command', required=True)

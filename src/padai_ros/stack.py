@@ -293,6 +293,8 @@ class EpisodeRunner:
                                        (topics.EGO_STATE, EgoState, self.egos),
                                        (topics.DECISION, Decision, self.decisions))}
         self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
+        from padai_ros.latency import TickLatency
+        self.latency = TickLatency(self.node)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -426,6 +428,9 @@ def _plan(args: argparse.Namespace):
     if args.mode is not None and args.mode not in scenario.modes:
         raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
                           f'{", ".join(scenario.mode_names)})')
+    if args.planner == 'padai' and args.checkpoint is None:  # say which policy runs
+        from padai.planners.padai_planner import shipped_policy
+        args.checkpoint = str(shipped_policy(scenario.name))
     modes = scenario.mode_names if args.mode is None else (args.mode,)
     jobs = episode_jobs(modes, args.episodes, args.seed)
     variables = variables_of(args)
@@ -468,8 +473,15 @@ def up(args: argparse.Namespace) -> int:
                 times.append(plan_times)
                 _say(f'episode {k + 1}/{len(jobs)}: {mode} seed {seed}: {run["outcome"]} '
                      f'after {run["duration_s"]:.1f} s ({run["steps"]} steps)')
+            latency = runner.latency.stats()
         results = _results(scenario, args, runs, times, time.perf_counter() - t0)
+        results['stepping'] = 'lockstep' if args.lockstep else 'realtime'
+        results['tick_latency_ms'] = latency
         print(format_summary(results))
+        if 'p50_ms' in latency:
+            print(f'tick -> trajectory latency ({results["stepping"]}): p50 '
+                  f'{latency["p50_ms"]:.1f} ms, p99 {latency["p99_ms"]:.1f} ms over '
+                  f'{latency["answered"]} ticks ({latency["unanswered"]} unanswered)')
         if args.json is not None:
             print(f'wrote {write_results(results, args.json)}')
         status = 0

@@ -52,6 +52,13 @@ from padai.trajectory import Trajectory
 LEARNED_PREDICTOR = Path('models/predictor.pt')  # relative to the working directory or the repo
 
 
+def shipped_policy(scenario_name: str) -> Path:
+    """The shipped policy of a scenario, `models/<scenario>/policy.pt`: in the working
+    directory if it is there, else in the repository this package was installed from."""
+    rel = Path('models') / scenario_name / 'policy.pt'
+    return rel if rel.exists() else Path(__file__).resolve().parents[3] / rel
+
+
 def make_predictor(spec: str | Predictor) -> Predictor:
     """'constant_velocity', 'learned' (`LEARNED_PREDICTOR`; constant velocity with a warning
     while it does not exist), the path of a learned-predictor checkpoint, or a predictor."""
