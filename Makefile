@@ -19,8 +19,16 @@ test: setup
 	$(IN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
 	  scripts/with_ros_domain.sh python -m pytest tests $(PYTEST_ARGS)
 
+# The ROS 2 stack (four node processes, lockstep) on each scenario with the best planner there
+# is: Pad-AI with the shipped policy (models/<scenario>/policy.pt). Per scenario: the results
+# table, out/demo/<scenario>.json and a Rerun recording out/demo/<scenario>.rrd (open it with
+# `rerun out/demo/crossroad.rrd`). DEMO_EPISODES per scenario, modes cycled, seeds from 1000.
+DEMO_EPISODES ?= 4
 demo: setup
-	$(IN_ENV) padai demo
+	$(IN_ENV) mkdir -p out/demo && for s in overtake t_intersection crossroad; do \
+	  padai stack up --scenario $$s --planner padai --episodes $(DEMO_EPISODES) --seed 1000 \
+	    --rerun save out/demo/$$s.rrd --json out/demo/$$s.json || exit 1; \
+	done
 
 bench: setup
 	$(IN_ENV) python -m padai.bench

@@ -17,7 +17,8 @@ planner:
     predictions: 'topic'
     # perception older than this (sim time) is stale [s]
     stale_after_s: 0.3
-    # wall time to wait for the inputs of a step [s]
-    input_timeout_s: 2.0
+    # also stop when the inputs of a step are incomplete this long (wall time) after its ego
+    # state [s]; 0: off (a wall-clock rule would make lockstep runs depend on load)
+    input_timeout_s: 0.0
     # frame of the outputs
     frame_id: 'map'

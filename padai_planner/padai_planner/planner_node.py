@@ -8,8 +8,9 @@ and the `Decision` debug message. Pad-AI: policy inference (onnxruntime), motion
 RSS gating by the safety interaction mechanism, on the predictions of the prediction node.
 
 Stale inputs: when the ego state of a step is newer than the newest perception by more than
-`stale_after_s` (simulation time), or its other inputs have not come `input_timeout_s` (wall)
-after it, the node publishes a stopping trajectory for that step rather than nothing.
+`stale_after_s` (simulation time), or (if `input_timeout_s` > 0) its other inputs have not come
+`input_timeout_s` of wall time after it, the node publishes a stopping trajectory for that step
+rather than nothing.
 """
 
 from __future__ import annotations
@@ -51,7 +52,9 @@ class PlannerParams:
     predictions: str = param('topic', "padai's predictions: 'topic' (the prediction node) or a "
                              'predictor run in this node (constant_velocity, learned, a path)')
     stale_after_s: float = param(0.3, 'perception older than this (sim time) is stale [s]')
-    input_timeout_s: float = param(2.0, 'wall time to wait for the inputs of a step [s]')
+    input_timeout_s: float = param(0.0, 'also stop when the inputs of a step are incomplete '
+                                   'this long (wall time) after its ego state [s]; 0: off (a '
+                                   'wall-clock rule would make lockstep runs depend on load)')
     frame_id: str = param('map', 'frame of the outputs')
 
 
@@ -167,7 +170,8 @@ class PlannerNode(Node):
         if ns <= self.inputs.done_ns:
             return
         late = ns - self.newest_perception_ns > self.p.stale_after_s * 1e9
-        waited = time.monotonic() - arrived > self.p.input_timeout_s
+        waited = (self.p.input_timeout_s > 0.0
+                  and time.monotonic() - arrived > self.p.input_timeout_s)
         if not (late or waited):
             return
         self.inputs.mark_done(ns)
