@@ -37,15 +37,15 @@ class VizNode(Node):
         self.outcome = pm.EpisodeStatus.RUNNING
         subs = ((pm.LaneMap, topics.MAP, qos.LATCHED, self.on_map),
                 (pm.OccluderArray, topics.STATIC_OCCLUDERS, qos.LATCHED, self.on_buildings),
-                (pm.OccluderArray, topics.DYNAMIC_OCCLUDERS, qos.STEP, self.on_footprints),
-                (pm.AgentArray, topics.AGENTS, qos.STEP, self.on_agents),
-                (pm.EgoState, topics.EGO_STATE, qos.STEP, self.on_ego),
-                (pm.VisibleRegion, topics.VISIBLE_REGION, qos.STEP, self.on_visible_region),
-                (pm.ObservedAgentArray, topics.OBSERVED_AGENTS, qos.STEP, self.on_observed),
-                (pm.PredictionArray, topics.PREDICTIONS, qos.STEP, self.on_predictions),
-                (pm.Trajectory, topics.TRAJECTORY, qos.STEP, self.on_trajectory),
-                (pm.Decision, topics.DECISION, qos.STEP, self.on_decision),
-                (pm.EpisodeStatus, topics.EPISODE_STATUS, qos.STEP, self.on_status))
+                (pm.OccluderArray, topics.DYNAMIC_OCCLUDERS, qos.OBSERVER, self.on_footprints),
+                (pm.AgentArray, topics.AGENTS, qos.OBSERVER, self.on_agents),
+                (pm.EgoState, topics.EGO_STATE, qos.OBSERVER, self.on_ego),
+                (pm.VisibleRegion, topics.VISIBLE_REGION, qos.OBSERVER, self.on_visible_region),
+                (pm.ObservedAgentArray, topics.OBSERVED_AGENTS, qos.OBSERVER, self.on_observed),
+                (pm.PredictionArray, topics.PREDICTIONS, qos.OBSERVER, self.on_predictions),
+                (pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER, self.on_trajectory),
+                (pm.Decision, topics.DECISION, qos.OBSERVER, self.on_decision),
+                (pm.EpisodeStatus, topics.EPISODE_STATUS, qos.OBSERVER, self.on_status))
         self.subs = [self.create_subscription(kind, topic, guarded(self, topic, cb), profile)
                      for kind, topic, profile, cb in subs]
         self.get_logger().info(f'logging to Rerun: {self.params}')

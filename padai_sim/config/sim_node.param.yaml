@@ -14,9 +14,6 @@ sim:
     lockstep: true
     # lockstep: wall time to wait for a trajectory before braking for the step [s]
     lockstep_timeout_s: 10.0
-    # lockstep: publish the current step again when no trajectory came for this long, for
-    # subscribers that matched late (the nodes ignore a step twice) [s]
-    republish_after_s: 1.0
     # real time: steps per second of wall time
     rate_hz: 10.0
     # real time: a trajectory older than this (sim time) is not followed; the ego brakes in lane

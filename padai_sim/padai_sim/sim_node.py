@@ -46,9 +46,6 @@ class SimParams:
     lockstep: bool = param(True, 'advance only when the trajectory for the current step came')
     lockstep_timeout_s: float = param(10.0, 'lockstep: wall time to wait for a trajectory '
                                       'before braking for the step [s]')
-    republish_after_s: float = param(1.0, 'lockstep: publish the current step again when no '
-                                     'trajectory came for this long, for subscribers that '
-                                     'matched late (the nodes ignore a step twice) [s]')
     rate_hz: float = param(10.0, 'real time: steps per second of wall time')
     stale_after_s: float = param(0.3, 'real time: a trajectory older than this (sim time) is '
                                  'not followed; the ego brakes in lane [s]')
@@ -64,8 +61,6 @@ class SimNode(Node):
         self.sim: Simulator | None = None
         self.trajectory: tuple[int, Trajectory] | None = None  # (stamp ns, newest received)
         self.waiting_since = 0.0  # wall time the current step was published (lockstep)
-        self.republished_at = 0.0  # ... and last published again
-        self.refused: str | None = None  # why the current step's trajectory was refused
         pub = self.create_publisher
         self.pub_clock = pub(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.pub_map = pub(pm.LaneMap, topics.MAP, qos.LATCHED)
@@ -75,9 +70,9 @@ class SimNode(Node):
         self.pub_ego = pub(pm.EgoState, topics.EGO_STATE, qos.STEP)
         self.pub_status = pub(pm.EpisodeStatus, topics.EPISODE_STATUS, qos.STEP)
         self.create_subscription(pm.Trajectory, topics.TRAJECTORY, guarded(
-            self, topics.TRAJECTORY, self.on_trajectory), qos.STEP)
+            self, topics.TRAJECTORY, self.on_trajectory), qos.COMMAND)
         self.create_subscription(Path, topics.EXTERNAL_PATH, guarded(
-            self, topics.EXTERNAL_PATH, self.on_path), qos.STEP)
+            self, topics.EXTERNAL_PATH, self.on_path), qos.COMMAND)
         self.create_service(ResetEpisode, topics.RESET_EPISODE, self.on_reset)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.p.lockstep:
@@ -122,7 +117,7 @@ class SimNode(Node):
         res = self.sim.step(traj)
         self.publish_step(res.refused)
 
-    def publish_step(self, refused: str | None, republish: bool = False) -> None:
+    def publish_step(self, refused: str | None) -> None:
         sim, f = self.sim, self.p.frame_id
         t = sim.t
         st = stamp(t)
@@ -139,9 +134,7 @@ class SimNode(Node):
                                   refused=refused or '')
         status.header.stamp, status.header.frame_id = st, f
         self.pub_status.publish(status)
-        self.refused = refused
-        if not republish:
-            self.waiting_since = self.republished_at = time.monotonic()
+        self.waiting_since = time.monotonic()
 
     # -- the ego's command ---------------------------------------------------------------------
     def on_trajectory(self, msg: pm.Trajectory) -> None:
@@ -158,15 +151,11 @@ class SimNode(Node):
     def check_lockstep_timeout(self) -> None:
         if not self.running:
             return
-        now = time.monotonic()
-        if now - self.waiting_since > self.p.lockstep_timeout_s:
+        if time.monotonic() - self.waiting_since > self.p.lockstep_timeout_s:
             self.get_logger().warning(
                 f'no trajectory for t = {self.sim.t:.1f} s within {self.p.lockstep_timeout_s} '
                 f's (lockstep_timeout_s); the ego brakes for this step')
             self.advance(None)
-        elif now - self.republished_at > self.p.republish_after_s:
-            self.republished_at = now
-            self.publish_step(self.refused, republish=True)
 
     def tick(self) -> None:
         if not self.running:

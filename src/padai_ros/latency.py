@@ -17,7 +17,6 @@ import time
 import numpy as np
 from padai_msgs import msg as pm
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 
 from padai_ros import qos, topics
 from padai_ros.convert import nanoseconds
@@ -30,11 +29,9 @@ class TickLatency:
         self.ticks: dict[int, float] = {}  # status stamp [ns] -> wall arrival [s]
         self.latencies_s: list[float] = []
         self.dropped = 0  # ticks of finished episodes that were never answered
-        # STEP's reliability, a deep queue: a busy probe must not lose a tick.
-        deep = QoSProfile(depth=1000, reliability=qos.STEP.reliability,
-                          durability=qos.STEP.durability)
-        node.create_subscription(pm.EpisodeStatus, status_topic, self.on_status, deep)
-        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory, deep)
+        node.create_subscription(pm.EpisodeStatus, status_topic, self.on_status, qos.OBSERVER)
+        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory,
+                                 qos.OBSERVER)
 
     def on_status(self, msg: pm.EpisodeStatus) -> None:
         if msg.step == 0:  # a new episode: its stamps start again from 0

@@ -87,9 +87,9 @@ class StepInputs:
 
     Nodes that need several inputs of the same simulation step (`header.stamp` in integer
     nanoseconds) `put` each message here; `put` returns the step's messages (by input name)
-    once all are in, once per step. A stamp equal to the newest step acted on (a step the sim
-    published again) is ignored; an older one means the sim started a new episode, and
-    everything held is forgotten. At most `keep` incomplete steps are held.
+    once all are in, once per step. A message of a step older than the newest one acted on is
+    dropped (late), unless its stamp is 0: the sim started a new episode, and everything held
+    is forgotten. At most `keep` incomplete steps are held.
     """
 
     def __init__(self, names: tuple[str, ...], keep: int = 20):
@@ -99,10 +99,10 @@ class StepInputs:
         self.done_ns = -1  # the newest step acted on
 
     def put(self, name: str, stamp_ns: int, msg: Any) -> dict[str, Any] | None:
-        if stamp_ns == self.done_ns:
-            return None
-        if stamp_ns < self.done_ns:
-            self.clear()
+        if stamp_ns <= self.done_ns:
+            if stamp_ns != 0 or self.done_ns == 0:
+                return None  # late, or this step again
+            self.clear()  # a new episode
         got = self.by_stamp.setdefault(stamp_ns, {})
         got[name] = msg
         while len(self.by_stamp) > self.keep:

@@ -54,11 +54,11 @@ class NodeStack:
         self.decisions: list = []
         self.trajectories: list = []
         self.probe.create_subscription(pm.EpisodeStatus, topics.EPISODE_STATUS,
-                                       self.statuses.append, qos.STEP)
+                                       self.statuses.append, qos.OBSERVER)
         self.probe.create_subscription(pm.Decision, topics.DECISION, self.decisions.append,
-                                       qos.STEP)
+                                       qos.OBSERVER)
         self.probe.create_subscription(pm.Trajectory, topics.TRAJECTORY,
-                                       self.trajectories.append, qos.STEP)
+                                       self.trajectories.append, qos.OBSERVER)
         for node in [*self.nodes.values(), self.probe]:
             self.executor.add_node(node)
         self.reset_client = self.probe.create_client(ResetEpisode, topics.RESET_EPISODE)

@@ -108,7 +108,7 @@ def test_record_opens_with_rosbags_and_mcap(ros, executor, tmp_path):
     """Recorded EgoState and Clock messages come back, counted and decoded, from both readers."""
     from rosbags.highlevel import AnyReader
     talker = make_node(ros, executor, 'bag_test_talker')
-    ego_pub = talker.create_publisher(ros.EgoState, '/test_bag/rec/ego', ros.qos.STEP)
+    ego_pub = talker.create_publisher(ros.EgoState, '/test_bag/rec/ego', ros.qos.OBSERVER)
     clock_pub = talker.create_publisher(ros.Clock, '/test_bag/rec/clock', ros.qos.CLOCK)
     recorder_node = make_node(ros, executor, 'bag_test_recorder')
     params = ros.bag.RecordParams(topics=('/test_bag/rec/ego', '/test_bag/rec/clock'),
@@ -151,7 +151,7 @@ def test_replay_keeps_order_timing_scaled_by_rate_and_clock(ros, executor, tmp_p
     arrivals, clocks = [], []
     listener.create_subscription(ros.EgoState, '/test_bag/replay/ego',
                                  lambda m: arrivals.append((time.monotonic(), m.speed_mps)),
-                                 ros.qos.STEP)
+                                 ros.qos.OBSERVER)
     listener.create_subscription(ros.Clock, '/clock',
                                  lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
                                  ros.qos.CLOCK)
@@ -272,7 +272,7 @@ def test_sigkill_keeps_the_sealed_messages_sigterm_and_sigint_close(ros, executo
     procs = [record_process(killed)] + [record_process(path, *given_type) for path in closed]
     try:
         talker = make_node(ros, executor, 'bag_test_kill_talker')
-        pub = talker.create_publisher(ros.EgoState, '/test_bag/kill/ego', ros.qos.STEP)
+        pub = talker.create_publisher(ros.EgoState, '/test_bag/kill/ego', ros.qos.OBSERVER)
         spin_until(executor, lambda: pub.get_subscription_count() >= 3, 20.0,
                    'the three recorders to subscribe')
         for i in range(10):

@@ -144,13 +144,13 @@ class Feeder:
 
     def __init__(self, stack, names, out_type, out_topic, latched=None):
         self.stack = stack
-        self.pubs = {n: stack.probe.create_publisher(*TOPIC[n], qos.STEP) for n in names}
+        self.pubs = {n: stack.probe.create_publisher(*TOPIC[n], qos.OBSERVER) for n in names}
         if latched is not None:
             self.latched = stack.probe.create_publisher(pm.OccluderArray,
                                                         topics.STATIC_OCCLUDERS, qos.LATCHED)
             self.latched.publish(latched)
         self.got = []
-        stack.probe.create_subscription(out_type, out_topic, self.got.append, qos.STEP)
+        stack.probe.create_subscription(out_type, out_topic, self.got.append, qos.OBSERVER)
         stack.spin_until(lambda: all(p.get_subscription_count() for p in self.pubs.values()),
                          10.0, 'discovery')
 
@@ -229,10 +229,10 @@ def test_planner_node_stops_the_ego_on_stale_inputs():
 
 def test_sim_node_drops_a_bad_trajectory_and_follows_the_next():
     with NodeStack(nodes=('sim',)) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
         ego_states = []
         stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.STEP)
+                                        qos.OBSERVER)
         stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
         stack.reset('t_intersection', 'none', 0)
         stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
@@ -250,7 +250,7 @@ def test_sim_node_in_real_time_brakes_without_a_trajectory():
     with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 50.0}) as stack:
         ego_states = []
         stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.STEP)
+                                        qos.OBSERVER)
         stack.reset('t_intersection', 'none', 0)
         stack.spin_until(lambda: len(stack.statuses) >= 10, 10.0, '10 steps')
         assert all(s.refused == 'no trajectory' for s in stack.statuses[1:10])

@@ -45,8 +45,8 @@ class FakeSim(Node):
         self.steps = self.declare_parameter('steps', 4).value
         self.stall = self.declare_parameter('stall', False).value
         self.marker = self.declare_parameter('marker', '').value
-        self.status = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS, qos.STEP)
-        self.ego = self.create_publisher(EgoState, topics.EGO_STATE, qos.STEP)
+        self.status = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS, qos.OBSERVER)
+        self.ego = self.create_publisher(EgoState, topics.EGO_STATE, qos.OBSERVER)
         self.create_service(ResetEpisode, topics.RESET_EPISODE, self.reset)
         self.job, self.k = None, 0
         self.create_timer(0.01, self.step)
@@ -108,8 +108,8 @@ from padai_ros import qos, topics
 class FakePlanner(Node):
     def __init__(self):
         super().__init__('fake_planner')
-        self.pub = self.create_publisher(Decision, topics.DECISION, qos.STEP)
-        self.create_subscription(EgoState, topics.EGO_STATE, self.plan, qos.STEP)
+        self.pub = self.create_publisher(Decision, topics.DECISION, qos.OBSERVER)
+        self.create_subscription(EgoState, topics.EGO_STATE, self.plan, qos.OBSERVER)
 
     def plan(self, ego):
         t = ego.header.stamp.sec + ego.header.stamp.nanosec * 1e-9
@@ -229,9 +229,11 @@ def test_episodes_against_a_fake_sim_give_the_eval_json(tmp_path):
     assert res['per_mode'][modes[1]]['collision_rate'] == 1.0
     assert res['planner'] == 'constant_speed' and res['workers'] == 1
     assert res['scenario'] == 'overtake' and res['episodes'] == 3 and res['seed'] == 10
-    # The same schema as padai eval, key for key.
+    # The same schema as padai eval, key for key, and the stack's own two.
     ref = evaluate(EvalConfig('overtake', 'constant_speed', episodes=1))
-    assert set(res) == set(ref) and set(res['runs'][0]) == set(ref['runs'][0])
+    assert set(res) == set(ref) | {'stepping', 'tick_latency_ms'}
+    assert set(res['runs'][0]) == set(ref['runs'][0])
+    assert res['stepping'] == 'lockstep' and res['tick_latency_ms']['ticks'] >= 0
     assert set(res['per_mode'][modes[0]]) == set(ref['per_mode'][modes[0]])
     assert 'overtake / constant_speed: 3 episodes' in stdout and f'wrote {out}' in stdout
     # Nodes that stop on SIGINT are gone within the first grace period.
