@@ -17,7 +17,14 @@ _LIMIT_SLACK = 1.05
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Arrays of equal length N; t_s is absolute simulation time [s], strictly increasing."""
+    """Arrays of equal length N; t_s is absolute simulation time [s], strictly increasing.
+
+    Times are rounded to whole nanoseconds on construction: that is the resolution of ROS time,
+    so a trajectory handed over ROS (`padai_msgs/Trajectory`, `nav_msgs/Path`) is the very
+    same trajectory as in process, and a lockstep ROS run makes the in-process decisions bit
+    for bit (without it, a time such as 13.000000000000002 s became 13.0 s on the wire, and
+    the ulp that moved the ego could, once in a dozen episodes, shift a decision by 1e-5).
+    """
 
     t_s: np.ndarray
     x_m: np.ndarray
@@ -25,6 +32,9 @@ class Trajectory:
     yaw_rad: np.ndarray
     v_mps: np.ndarray
     a_mps2: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, 't_s', np.round(np.asarray(self.t_s, dtype=float), 9))
 
     def __len__(self) -> int:
         return len(self.t_s)

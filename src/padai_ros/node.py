@@ -89,7 +89,9 @@ class StepInputs:
     nanoseconds) `put` each message here; `put` returns the step's messages (by input name)
     once all are in, once per step. A message of a step older than the newest one acted on is
     dropped (late), unless its stamp is 0: the sim started a new episode, and everything held
-    is forgotten. At most `keep` incomplete steps are held.
+    is forgotten; until that episode's first step is complete, messages of later stamps are
+    dropped too (the end of the previous episode, still in flight, must not mix with the new
+    one's steps of the same stamp). At most `keep` incomplete steps are held.
     """
 
     def __init__(self, names: tuple[str, ...], keep: int = 20):
@@ -97,12 +99,16 @@ class StepInputs:
         self.keep = keep
         self.by_stamp: dict[int, dict[str, Any]] = {}
         self.done_ns = -1  # the newest step acted on
+        self.starting = False  # a new episode began; its first step is not complete yet
 
     def put(self, name: str, stamp_ns: int, msg: Any) -> dict[str, Any] | None:
         if stamp_ns <= self.done_ns:
             if stamp_ns != 0 or self.done_ns == 0:
                 return None  # late, or this step again
             self.clear()  # a new episode
+            self.starting = True
+        elif self.starting and stamp_ns != 0:
+            return None  # the previous episode's end
         got = self.by_stamp.setdefault(stamp_ns, {})
         got[name] = msg
         while len(self.by_stamp) > self.keep:
@@ -115,12 +121,14 @@ class StepInputs:
     def mark_done(self, stamp_ns: int) -> None:
         """The step at `stamp_ns` was acted on: forget it and every older one."""
         self.done_ns = stamp_ns
+        self.starting = False
         for s in [s for s in self.by_stamp if s <= stamp_ns]:
             del self.by_stamp[s]
 
     def clear(self) -> None:
         self.by_stamp.clear()
         self.done_ns = -1
+        self.starting = False
 
 
 @functools.lru_cache(maxsize=8)

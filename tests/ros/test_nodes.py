@@ -55,6 +55,7 @@ def in_process(planner_name, scenario, mode, seed):
     ('rsa', 't_intersection', 'late', 1001),
     ('constant_speed', 'overtake', 'early', 1002),
     ('padai', 't_intersection', 'early', 1003),
+    ('padai', 't_intersection', 'early', 1001),  # diverged by 6e-6 before ns-rounded times
 ])
 def test_lockstep_run_makes_the_in_process_decisions(planner, scenario, mode, seed):
     record, fields = in_process(planner, scenario, mode, seed)
@@ -68,12 +69,10 @@ def test_lockstep_run_makes_the_in_process_decisions(planner, scenario, mode, se
     assert last.step == len(record.steps) - 1
     assert [s.refused or None for s in statuses] == [st.refused for st in record.steps]
     assert len(stack.decisions) == len(fields)
-    for k, (d, f) in enumerate(zip(stack.decisions, fields)):
-        assert d.target_speed_mps == pytest.approx(f['target_speed_mps'], abs=1e-9), k
-        assert d.target_lateral_offset_m == pytest.approx(f['target_lateral_offset_m'],
-                                                          abs=1e-9), k
-        assert (d.rss_verdict, d.risky, d.trigger) == (f['rss_verdict'], f['risky'],
-                                                       f['trigger']), k
+    for k, (d, f) in enumerate(zip(stack.decisions, fields)):  # bit for bit
+        assert (d.target_speed_mps, d.target_lateral_offset_m, d.rss_verdict, d.risky,
+                d.trigger) == (f['target_speed_mps'], f['target_lateral_offset_m'],
+                               f['rss_verdict'], f['risky'], f['trigger']), k
 
 
 def test_param_files_hold_the_node_defaults():
@@ -303,5 +302,5 @@ def test_episodes_back_to_back_each_match_in_process():
             statuses = stack.run_episode(60.0)
             assert statuses[-1].step == len(record.steps) - 1
             assert convert.OUTCOMES[statuses[-1].outcome] is record.outcome
-            assert [d.target_speed_mps for d in stack.decisions] == pytest.approx(
-                [f['target_speed_mps'] for f in fields], abs=1e-9)
+            assert [d.target_speed_mps for d in stack.decisions] == [
+                f['target_speed_mps'] for f in fields]
