@@ -55,3 +55,15 @@ nodes:
     parameters:
       output: ${record}
       use_sim_time: true
+      # Subscribed at start (with their types), so nothing is missed while topics are
+      # discovered.
+      topics: [/clock, /padai/map, /padai/occluders/static, /padai/occluders/dynamic,
+               /padai/agents, /padai/ego/state, /padai/episode/status,
+               /padai/perception/visible_region, /padai/perception/observed_agents,
+               /padai/perception/predictions, /padai/planning/trajectory, /padai/planning/path,
+               /padai/planning/decision]
+      types: [rosgraph_msgs/msg/Clock, padai_msgs/msg/LaneMap, padai_msgs/msg/OccluderArray,
+              padai_msgs/msg/OccluderArray, padai_msgs/msg/AgentArray, padai_msgs/msg/EgoState,
+              padai_msgs/msg/EpisodeStatus, padai_msgs/msg/VisibleRegion,
+              padai_msgs/msg/ObservedAgentArray, padai_msgs/msg/PredictionArray,
+              padai_msgs/msg/Trajectory, nav_msgs/msg/Path, padai_msgs/msg/Decision]

@@ -367,24 +367,34 @@ def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):
         holder.wait()
 
 
-# One rerun: now and then a step's message is lost between the nodes (a discovery race on the
-# sim/planner side, not the orchestrator's) and the sim brakes for that step after its
-# lockstep timeout; the first assertion below names that case.
 @pytest.mark.slow
-@pytest.mark.flaky(reruns=1)
 def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
-    """The real nodes in lockstep drive the episode padai eval drives, decision for decision."""
-    out = tmp_path / 'stack.json'
-    args = ['--scenario', 't_intersection', '--planner', 'constant_speed', '--seed', 3,
-            '--episodes', 1]
-    proc = stack_up(*args, '--json', out)
-    _, stderr = proc.communicate(timeout=180)
+    """The real nodes in lockstep drive the episodes padai eval drives (two back to back, the
+    Pad-AI planner), while the viz node writes an .rrd and the record node a bag."""
+    from padai.rerun_log import read_rrd
+    from padai_ros.bag_io import read_messages
+    from padai_ros import topics
+
+    out, rrd, bag = tmp_path / 'stack.json', tmp_path / 'run.rrd', tmp_path / 'bag'
+    args = ['--scenario', 't_intersection', '--planner', 'padai', '--seed', 1001,
+            '--episodes', 2]
+    proc = stack_up(*args, '--json', out, '--rerun', 'save', rrd, '--record', bag)
+    _, stderr = proc.communicate(timeout=240)
     assert proc.returncode == 0, stderr
     ros = load_results(out)
-    ref = evaluate(EvalConfig('t_intersection', 'constant_speed', episodes=1, seed=3))
-    (run,), (want,) = ros['runs'], ref['runs']
-    assert run['refused_steps'] == 0, f'a step got no trajectory in time: {run}'
-    assert run['mean_speed_mps'] == pytest.approx(want['mean_speed_mps'], abs=1e-9)
-    assert {k: v for k, v in run.items() if k != 'mean_speed_mps'} == {
-        k: v for k, v in want.items() if k != 'mean_speed_mps'}
-    assert ros['plan_time_ms']['calls'] == ref['plan_time_ms']['calls'] == run['steps']
+    ref = evaluate(EvalConfig('t_intersection', 'padai', ros['checkpoint'], episodes=2,
+                              seed=1001))
+    for run, want in zip(ros['runs'], ref['runs']):
+        assert run['refused_steps'] == 0, f'a step got no trajectory in time: {run}'
+        assert run['mean_speed_mps'] == pytest.approx(want['mean_speed_mps'], abs=1e-12)
+        assert {k: v for k, v in run.items() if k != 'mean_speed_mps'} == {
+            k: v for k, v in want.items() if k != 'mean_speed_mps'}
+    assert ros['plan_time_ms']['calls'] == ref['plan_time_ms']['calls']
+    entities = read_rrd(rrd)
+    assert {'/world/ego', '/world/agents/hidden', '/world/plan/chosen'} <= set(entities)
+    counts = {}
+    for m in read_messages(bag):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    steps = sum(run['steps'] + 1 for run in ros['runs'])
+    assert counts[topics.EPISODE_STATUS] == steps
+    assert counts[topics.DECISION] == steps - 2  # none for the terminal steps
