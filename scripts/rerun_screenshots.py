@@ -18,12 +18,14 @@ import time
 from pathlib import Path
 
 from padai import rerun_log
+from padai.planners.padai_planner import shipped_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 # scenario, mode, seed, planner, until [s], camera (x, y, height [m]) or None to follow the ego
-EPISODES = [('overtake', 'late', 1, 'emp', 2.0, (85.0, 2.0, 150.0)),
-            ('t_intersection', 'early', 1, 'emp', 3.5, (-10.0, -10.0, 90.0)),
-            ('crossroad', 'both', 1, 'emp', 6.0, None)]
+# The Pad-AI planner with each scenario's shipped policy, as `make demo` runs it.
+EPISODES = [('overtake', 'late', 1, 'padai', 6.0, None),
+            ('t_intersection', 'early', 1, 'padai', 6.0, (-10.0, -10.0, 90.0)),
+            ('crossroad', 'both', 1, 'padai', 7.0, None)]
 URL = 'rerun+http://127.0.0.1:{port}/proxy'
 
 
@@ -57,8 +59,9 @@ def main(argv=None) -> int:
         rrd = args.rrd_dir / f'{scenario}.rrd'
         view = [] if camera is None else ['--focus', str(camera[0]), str(camera[1]),
                                           '--height', str(camera[2])]
+        policy = ['--checkpoint', str(shipped_policy(scenario))] if planner == 'padai' else []
         rerun_log.main(['--scenario', scenario, '--mode', mode, '--seed', str(seed),
-                        '--planner', planner, '--until', str(until_s), *view,
+                        '--planner', planner, *policy, '--until', str(until_s), *view,
                         '--save', str(rrd)])
         png = args.out / f'rerun_{scenario}.png'
         screenshot(rrd, png, args.port, args.load_s)

@@ -8,14 +8,11 @@ SIGINT or SIGTERM closes the bag properly; a SIGKILL loses at most the last `flu
 
 import sys
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from padai_ros.bag import Recorder, RecordParams
 from padai_ros.bag_io import BagError
-from padai_ros.node import declare_parameters
+from padai_ros.node import declare_parameters, spin_node
 
 
 class RecordNode(Node):
@@ -30,25 +27,11 @@ class RecordNode(Node):
 
 def main(args=None):
     """Record until SIGINT/SIGTERM, then close the bag; 1 on a bad parameter or output path."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecordNode()
-        rclpy.spin(node)
-    except (BagError, ParameterException) as error:
-        print(f'record_node: {error}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.recorder.close()
-            # Not the node's logger: after SIGINT its /rosout publisher is gone.
-            rclpy.logging.get_logger('record_node').info(
-                f'closed {node.recorder.path}: {node.recorder.writer.sealed_count} messages')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def close(node):
+        node.recorder.close()
+        return f'closed {node.recorder.path}: {node.recorder.writer.sealed_count} messages'
+
+    return spin_node(RecordNode, args, errors=(BagError,), close=close)
 
 
 if __name__ == '__main__':

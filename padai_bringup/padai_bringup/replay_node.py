@@ -7,14 +7,11 @@ Exits when the bag has been played (never with loop:=true); 1 if the bag cannot 
 
 import sys
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from padai_ros.bag import Replayer, ReplayParams
 from padai_ros.bag_io import BagError
-from padai_ros.node import declare_parameters
+from padai_ros.node import declare_parameters, spin_node
 
 
 class ReplayNode(Node):
@@ -34,25 +31,12 @@ class ReplayNode(Node):
 
 def main(args=None):
     """Replay until the bag ends or SIGINT/SIGTERM; 1 on a bad parameter or bag path."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ReplayNode()
-        rclpy.spin_until_future_complete(node, node.replayer.done)
-    except (BagError, ParameterException) as error:
-        print(f'replay_node: {error}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.replayer.close()
-            # Not the node's logger: after SIGINT its /rosout publisher is gone.
-            rclpy.logging.get_logger('replay_node').info(
-                f'published {node.replayer.published} messages')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def close(node):
+        node.replayer.close()
+        return f'published {node.replayer.published} messages'
+
+    return spin_node(ReplayNode, args, errors=(BagError,), until=lambda node: node.replayer.done,
+                     close=close)
 
 
 if __name__ == '__main__':

@@ -21,6 +21,8 @@ from typing import Any, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -138,18 +140,38 @@ def scenario_and_road(name: str) -> tuple[Scenario, RoadMap]:
     return scenario, build_road(scenario)
 
 
-def spin_node(make: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Initialise rclpy, spin the node until shutdown (Ctrl-C, SIGTERM), clean up."""
+def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
+              errors: tuple[type[BaseException], ...] = (),
+              until: Callable[[Node], Any] | None = None,
+              close: Callable[[Node], str] | None = None) -> int:
+    """Initialise rclpy, make the node and spin it until shutdown (Ctrl-C, SIGTERM), or until
+    the future `until(node)` is done; then `close(node)` (its return value is logged) and
+    clean up. An error of a type in `errors` (a bad parameter or path) is one line on stderr,
+    `<node>: <error>`, and exit status 1; other exits are 0."""
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     try:
         node = make()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        if until is None:
+            rclpy.spin(node)
+        else:
+            rclpy.spin_until_future_complete(node, until(node))
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ParameterException, *errors) as err:
+        name = getattr(make, '__name__', 'node')
+        print(f'{_snake(name)}: {err}', file=sys.stderr)
+        return 1
     finally:
         if node is not None:
+            if close is not None:
+                # Not the node's logger: after SIGINT its /rosout publisher is gone.
+                rclpy.logging.get_logger(node.get_name()).info(close(node))
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        rclpy.try_shutdown()
     return 0
+
+
+def _snake(class_name: str) -> str:
+    """RecordNode -> record_node."""
+    return ''.join(f'_{c.lower()}' if c.isupper() else c for c in class_name).lstrip('_')
