@@ -1,11 +1,15 @@
 """SOAP baseline: shadows, the game's closed-form checks, the planner (hand-computed cases)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import shapely
 
+from padai.planners.soap_checks import (Car, Conflict, Ego, GameParams, Hidden, Overtake,
+                                        crossing_ok, leader_ok, shadow_stop_ok, shield_ok,
+                                        shield_time_s)
 from padai.planners.soap_dynamics import Dynamics, reach_m
 from padai.planners.soap_shadows import (CROSSING, FORWARD, ONCOMING, Shadow, ShadowParams,
                                          ShadowState, build_tracks, grow, hidden_points, rescan,
@@ -135,3 +139,104 @@ def test_scenario_tracks_and_shadows():
             # The side road is hidden up to y = -5.5 (the buildings' corner): lane s = 114.5.
             assert side.open_in and side.s_out_m == pytest.approx(114.5)
             assert tracks[1].s_conflict_m == pytest.approx(118.25, abs=0.01)
+
+
+# -- the game's checks ---------------------------------------------------------------------
+
+EGO = Ego(length_m=5.0, width_m=2.0, dyn=HIDDEN)
+GAME = GameParams()
+CAR = Dynamics(15.0, 4.0, 8.0)
+TRUCK = Dynamics(15.0, 2.0, 4.0)
+
+
+def test_own_lane_stopping_before_a_shadow():
+    # 12 m/s: 12^2 / 16 = 9 m to stop; 9 + 2.5 <= gap - 2.5 - 2.5 needs a gap of 16.5 m.
+    assert shadow_stop_ok(12.0, 16.5, EGO, GAME)
+    assert not shadow_stop_ok(12.0, 16.4, EGO, GAME)
+
+
+def test_own_lane_stopping_behind_a_tracked_leader():
+    # Leader centre 40 m, 10 m/s, 5 m long, sensed now; ego 12 m/s: unsafe where
+    # gap = 40 - 2.5 - s <= (144 - 100) / 16 + 2.5 = 5.25, i.e. s >= 32.25.
+    car = Car(40.0, 10.0, 5.0, CAR)
+    assert leader_ok(32.2, 12.0, 0.0, car, 0.0, EGO, GAME)
+    assert not leader_ok(32.3, 12.0, 0.0, car, 0.0, EGO, GAME)
+    # Sensed 1 s ago: predicted at 10 m/s for 0.5 s (45 m), then its 0.5 s tube: full braking
+    # of a truck (4 m/s^2) ends at 45 + 5 - 0.5 = 49.5 m and 8 m/s. The tube's ends need
+    # 42.5 - s > 5.25 (s < 37.25) and 47 - s > (144 - 64) / 16 + 2.5 = 7.5 (s < 39.5).
+    truck = Car(40.0, 10.0, 5.0, TRUCK)
+    assert leader_ok(37.2, 12.0, 1.0, truck, 0.0, EGO, GAME)
+    assert not leader_ok(37.3, 12.0, 1.0, truck, 0.0, EGO, GAME)
+
+
+def _conflict(hidden=(), cars=(), s_route=100.0):
+    # Crossing lane 3.5 m wide at route s 100 (ego L 5 m): the ego's centre is in the zone over
+    # [100 - 1.75 - 2.5, 100 + 1.75 + 2.5] = [95.75, 104.25]; along the crossing lane the zone
+    # (the 3.5 m ego lane) is [48.25, 51.75].
+    return Conflict(s_route - 4.25, s_route + 4.25, 48.25, 51.75, tuple(hidden), tuple(cars))
+
+
+def test_crossing_slow_and_fast_against_hand_computed_windows():
+    # At 85 m and 10 m/s the ego stops in 6.25 m <= 95.75 - 85 - 2.5: safe whatever comes.
+    v = crossing_ok(85.0, 10.0, 0.0, (_conflict([Hidden(40.0, 48.0, 15.0)]),), 0.0, EGO,
+                    HIDDEN, GAME)
+    assert v.safe and v.can_stop
+    # At 90 m it cannot stop. FAST (4 m/s^2): enters after 2 * 5.75 / (10 + sqrt(146)) = 0.521 s,
+    # leaves after 1.157 s. A hidden car at <= 10 m/s reaches 10 * 1.157 + 2 * 1.157^2 = 14.25 m
+    # by then: a shadow ending before 48.25 - 14.25 = 34.0 m is too far. SLOW (brake to the zone,
+    # then 4 m/s^2) leaves after 2.369 s: every shadow gets there, the hidden car can wait.
+    far = crossing_ok(90.0, 10.0, 0.0, (_conflict([Hidden(23.9, 33.9, 10.0)]),), 0.0, EGO,
+                      HIDDEN, GAME)
+    assert (far.safe, far.can_stop, far.fast_ok, far.slow_ok) == (True, False, True, False)
+    near = crossing_ok(90.0, 10.0, 0.0, (_conflict([Hidden(24.1, 34.1, 10.0)]),), 0.0, EGO,
+                       HIDDEN, GAME)
+    assert not near.safe
+    # A tracked car centred at 50 m at 10 m/s (5 m long) is clear of the zone once its nearest
+    # front passes 51.75 + 5 = 56.75 m. Under FAST the ego enters at 0.521 s: the car's tube
+    # (constant speed to 0.021 s, then 0.5 s of full braking at 8 m/s^2) puts its front at no
+    # less than 50.21 + 4 + 2.5 = 56.71 m: still there. Under SLOW (enters at 0.896 s):
+    # 53.96 + 4 + 2.5 = 60.46 m: gone.
+    v = crossing_ok(90.0, 10.0, 0.0, (_conflict(cars=[Car(50.0, 10.0, 5.0, CAR)]),), 0.0, EGO,
+                    HIDDEN, GAME)
+    assert (v.safe, v.fast_ok, v.slow_ok) == (True, False, True)
+
+
+def test_crossing_exit_state_is_checked_against_the_next_zone():
+    # The first zone passes under FAST (as above); the ego leaves it at 104.25 m and 14.63 m/s,
+    # needing 13.4 m to stop: a second zone entered at 110.75 m (route s 115) leaves it 4 m, so
+    # an open shadow at that zone's edge makes the whole crossing unsafe; at route s 130 it
+    # could stop (125.75 - 104.25 - 2.5 = 19 m).
+    first = _conflict([Hidden(23.9, 33.9, 10.0)])
+    for s_route, safe in ((115.0, False), (130.0, True)):
+        second = _conflict([Hidden(8.25, 48.25, 15.0)], s_route=s_route)
+        assert crossing_ok(90.0, 10.0, 0.0, (first, second), 0.0, EGO, HIDDEN, GAME).safe is safe
+
+
+def test_overtake_shielding():
+    # Ego at 100 m, offset 2.75 m, 10 m/s; out of the opposing lane at 1.75 - 1 = 0.75 m: the
+    # bang-bang move back takes 2 * sqrt(2 / 8) = 1 s, coasting to 110 m (front 112.5 m).
+    assert shield_time_s(2.75, 0.75, EGO) == pytest.approx(1.0)
+    base = Overtake(0.75, (), math.inf, (), ())
+
+    def ok(**kw):
+        return shield_ok(100.0, 2.75, 10.0, 0.0, replace(base, **kw), 0.0, EGO, HIDDEN, GAME)
+
+    assert ok()
+    # A hidden oncoming car at 15 m/s covers 15 m in that second: its near end must stay beyond
+    # 112.5 + 2.5 + 15 = 130 m.
+    assert ok(oncoming_hidden=(Hidden(130.1, 170.0, 15.0),))
+    assert not ok(oncoming_hidden=(Hidden(129.9, 170.0, 15.0),))
+    # A tracked oncoming car (5 m long, 12 m/s): constant speed for 0.5 s, then 0.5 s at
+    # 4 m/s^2: 6 + 6.5 = 12.5 m: its front must stay beyond 112.5 + 12.5 = 125 m.
+    assert ok(oncoming_cars=(Car(127.6, 12.0, 5.0, CAR),))
+    assert not ok(oncoming_cars=(Car(127.4, 12.0, 5.0, CAR),))
+    # Shielding ahead of the truck (12 m, 5 m/s, a_acc 2, a_dec 4, predicted at 100 m, front
+    # 106 m): RSS with 0.5 s response: 2.5 + 0.25 + 6^2 / 8 - 10^2 / 16 = 1 m from its front to
+    # the ego's rear at 107.5 m.
+    assert ok(own_cars=(Car(95.0, 5.0, 12.0, TRUCK),))
+    assert not ok(own_cars=(Car(95.6, 5.0, 12.0, TRUCK),))
+    # The own-lane shadow ahead: stopping from 10 m/s needs 6.25 + 2.5 + 2.5 + 2.5 = 13.75 m.
+    assert ok(own_shadow_m=123.75) and not ok(own_shadow_m=123.7)
+    # In its own lane the check does not apply.
+    assert shield_ok(100.0, 0.5, 10.0, 0.0, replace(base, oncoming_hidden=(
+        Hidden(101.0, 170.0, 15.0),)), 0.0, EGO, HIDDEN, GAME)
