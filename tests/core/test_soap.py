@@ -14,8 +14,10 @@ from padai.planners.soap_dynamics import Dynamics, reach_m
 from padai.planners.soap_shadows import (CROSSING, FORWARD, ONCOMING, Shadow, ShadowParams,
                                          ShadowState, build_tracks, grow, hidden_points, rescan,
                                          speed_bound_mps, step_shadows)
+from padai.planners.soap import SoapParams, SoapPlanner
+from padai.rollout import run_episode
 from padai.scenario import load_scenario
-from padai.sim import Simulator
+from padai.sim import Outcome, Simulator
 
 HIDDEN = Dynamics(v_max_mps=15.0, a_acc_mps2=4.0, a_dec_mps2=8.0)
 P = ShadowParams()
@@ -177,25 +179,26 @@ def _conflict(hidden=(), cars=(), s_route=100.0):
 
 
 def test_crossing_slow_and_fast_against_hand_computed_windows():
-    # At 85 m and 10 m/s the ego stops in 6.25 m <= 95.75 - 85 - 2.5: safe whatever comes.
-    v = crossing_ok(85.0, 10.0, 0.0, (_conflict([Hidden(40.0, 48.0, 15.0)]),), 0.0, EGO,
+    # At 89 m and 10 m/s the ego stops in 6.25 m <= 95.75 - 89: safe whatever comes.
+    v = crossing_ok(89.0, 10.0, 0.0, (_conflict([Hidden(40.0, 48.0, 15.0)]),), 0.0, EGO,
                     HIDDEN, GAME)
     assert v.safe and v.can_stop
-    # At 90 m it cannot stop. FAST (4 m/s^2): enters after 2 * 5.75 / (10 + sqrt(146)) = 0.521 s,
-    # leaves after 1.157 s. A hidden car at <= 10 m/s reaches 10 * 1.157 + 2 * 1.157^2 = 14.25 m
-    # by then: a shadow ending before 48.25 - 14.25 = 34.0 m is too far. SLOW (brake to the zone,
-    # then 4 m/s^2) leaves after 2.369 s: every shadow gets there, the hidden car can wait.
+    # At 90 m it cannot stop (5.75 m). FAST (4 m/s^2): enters after 2 * 5.75 / (10 + sqrt(146))
+    # = 0.521 s, leaves after 1.157 s. A hidden car at <= 10 m/s reaches 10 * 1.157 +
+    # 2 * 1.157^2 = 14.25 m by then: a shadow ending before 48.25 - 14.25 = 34.0 m is too far.
+    # SLOW (brake to the zone, then 4 m/s^2) leaves after 2.369 s: every shadow gets there, the
+    # hidden car can wait.
     far = crossing_ok(90.0, 10.0, 0.0, (_conflict([Hidden(23.9, 33.9, 10.0)]),), 0.0, EGO,
                       HIDDEN, GAME)
     assert (far.safe, far.can_stop, far.fast_ok, far.slow_ok) == (True, False, True, False)
     near = crossing_ok(90.0, 10.0, 0.0, (_conflict([Hidden(24.1, 34.1, 10.0)]),), 0.0, EGO,
                        HIDDEN, GAME)
     assert not near.safe
-    # A tracked car centred at 50 m at 10 m/s (5 m long) is clear of the zone once its nearest
-    # front passes 51.75 + 5 = 56.75 m. Under FAST the ego enters at 0.521 s: the car's tube
-    # (constant speed to 0.021 s, then 0.5 s of full braking at 8 m/s^2) puts its front at no
-    # less than 50.21 + 4 + 2.5 = 56.71 m: still there. Under SLOW (enters at 0.896 s):
-    # 53.96 + 4 + 2.5 = 60.46 m: gone.
+    # A tracked car centred at 50 m at 10 m/s (5 m long) is clear of the zone once its rear
+    # passes 51.75 m. Under FAST the ego enters at 0.521 s: the car's tube (constant speed to
+    # 0.021 s, then 0.5 s of full braking at 8 m/s^2) puts its rear at no less than
+    # 50.21 + 4 - 2.5 = 51.71 m: still there. Under SLOW (enters at 0.896 s): 53.96 + 4 - 2.5 =
+    # 55.46 m: gone.
     v = crossing_ok(90.0, 10.0, 0.0, (_conflict(cars=[Car(50.0, 10.0, 5.0, CAR)]),), 0.0, EGO,
                     HIDDEN, GAME)
     assert (v.safe, v.fast_ok, v.slow_ok) == (True, False, True)
@@ -203,9 +206,9 @@ def test_crossing_slow_and_fast_against_hand_computed_windows():
 
 def test_crossing_exit_state_is_checked_against_the_next_zone():
     # The first zone passes under FAST (as above); the ego leaves it at 104.25 m and 14.63 m/s,
-    # needing 13.4 m to stop: a second zone entered at 110.75 m (route s 115) leaves it 4 m, so
-    # an open shadow at that zone's edge makes the whole crossing unsafe; at route s 130 it
-    # could stop (125.75 - 104.25 - 2.5 = 19 m).
+    # needing 13.4 m to stop: a second zone entered at 110.75 m (route s 115) leaves it 6.5 m,
+    # so an open shadow at that zone's edge makes the whole crossing unsafe; at route s 130 it
+    # could stop (125.75 - 104.25 = 21.5 m).
     first = _conflict([Hidden(23.9, 33.9, 10.0)])
     for s_route, safe in ((115.0, False), (130.0, True)):
         second = _conflict([Hidden(8.25, 48.25, 15.0)], s_route=s_route)
@@ -240,3 +243,34 @@ def test_overtake_shielding():
     # In its own lane the check does not apply.
     assert shield_ok(100.0, 0.5, 10.0, 0.0, replace(base, oncoming_hidden=(
         Hidden(101.0, 170.0, 15.0),)), 0.0, EGO, HIDDEN, GAME)
+
+
+# -- the planner -----------------------------------------------------------------------------
+
+def _run(name, mode, seed, until_s=None, **kw):
+    sim = Simulator(load_scenario(name))
+    return run_episode(sim, SoapPlanner(SoapParams(**kw)), mode, seed, until_s=until_s)
+
+
+def test_soap_creeps_at_a_blind_corner_where_the_baseline_stops_dead():
+    """Crossroad, nobody coming: the search predicts that edging forward reveals the side
+    roads, so it slows down and creeps through, never standing still; without that prediction
+    (`baseline`) the ego can only stay able to stop short of the zone it cannot clear in time:
+    it stalls there (inching at the 0.25 m grid's 0.5 m/s at most)."""
+    rec = _run('crossroad', 'none', 0)
+    assert rec.outcome is Outcome.SUCCESS
+    assert all(st.refused is None for st in rec.steps)
+    v0 = rec.steps[0].ego.v_mps
+    corner = [st.ego.v_mps for st in rec.steps if -15.0 < st.ego.x_m < 0.0]
+    assert 1.0 < min(corner) < 0.6 * v0  # slowed right down, kept moving
+    blind = _run('crossroad', 'none', 0, until_s=15.0, baseline=True)
+    assert blind.steps[-1].ego.x_m < -5.0
+    assert max(st.ego.v_mps for st in blind.steps[-50:]) < 0.6
+
+
+@pytest.mark.parametrize('name, mode, seed', [('t_intersection', 'early', 1),
+                                              ('crossroad', 'both', 3)])
+def test_soap_lets_an_emerging_car_pass(name, mode, seed):
+    rec = _run(name, mode, seed)
+    assert rec.outcome is Outcome.SUCCESS
+    assert all(st.refused is None for st in rec.steps)

@@ -41,8 +41,6 @@ class GameParams:
     """Own-lane shadows further ahead than this are ignored [m]."""
     rear_response_s: float = 0.5
     """Response time of a car the ego shields in front of [s]."""
-    hidden_length_m: float = 5.0
-    """Length of a hidden car [m]."""
 
 
 @dataclass(frozen=True)
@@ -143,16 +141,18 @@ def zone_danger(c: Conflict, t_in_s: float, t_out_s: float, t_sense_s: float, hi
     """Can anything on the crossing lane be in the zone at some time in [t_in, t_out]?
 
     An object is there at t when its furthest front position has reached c_in and its nearest
-    front has not passed c_out + its length; both grow with t, so the window's ends decide.
+    rear has not passed c_out; both grow with t, so the window's ends decide. A hidden car lies
+    wholly in its shadow (any part in view would be seen): its rear is past s_in, and it may
+    stand there for ever.
     """
     for h in c.hidden:
         hi = h.s_out_m + reach_m(h.v_bound_mps, t_out_s - t_sense_s, hidden)
-        if hi >= c.c_in_m and h.s_in_m <= c.c_out_m + p.hidden_length_m:
+        if hi >= c.c_in_m and h.s_in_m <= c.c_out_m:
             return True
     for car in c.cars:
         hi = _tube(car, t_out_s - t_sense_s, p)[2] + 0.5 * car.length_m
-        lo = _tube(car, t_in_s - t_sense_s, p)[0] + 0.5 * car.length_m
-        if hi >= c.c_in_m and lo <= c.c_out_m + car.length_m:
+        lo = _tube(car, t_in_s - t_sense_s, p)[0] - 0.5 * car.length_m  # its rear
+        if hi >= c.c_in_m and lo <= c.c_out_m:
             return True
     return False
 
@@ -177,7 +177,8 @@ def crossing_ok(s_m: float, v_mps: float, t_s: float, conflicts: tuple[Conflict,
             group.append(c)
     rest = tuple(c for c in ahead if c not in group)
     z_in, z_out = group[0].z_in_m, max(g.z_out_m for g in group)
-    if s_m < z_in and stop_distance_m(v_mps, ego.dyn) <= z_in - s_m - p.slack_m:
+    # Stopping short of the zone wins (the zone is already padded; the slack is the own lane's).
+    if s_m < z_in and stop_distance_m(v_mps, ego.dyn) <= z_in - s_m:
         return CrossingVerdict(True, True, True, True)
     ok = {}
     for strategy in (FAST, SLOW):
