@@ -5,9 +5,10 @@ from padai.planners.constant_speed import ConstantSpeedPlanner
 from padai.planners.emp import EmPlanner
 from padai.planners.padai_planner import PadaiPlanner
 from padai.planners.rsa import RsaPlanner
+from padai.planners.soap import SoapPlanner
 
 PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'padai': PadaiPlanner,
-            'rsa': RsaPlanner}
+            'rsa': RsaPlanner, 'soap': SoapPlanner}
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:
