@@ -17,18 +17,17 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STEP = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                  reliability=ReliabilityPolicy.RELIABLE,
-                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                   reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.VOLATILE)
-OBSERVER = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+
+def _reliable(depth: int, latched: bool) -> QoSProfile:
+    """Reliable, keep-last `depth`; transient local if `latched`, else volatile."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-COMMAND = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+LATCHED = _reliable(1, latched=True)
+STEP = _reliable(1, latched=True)  # the same policies as LATCHED; a different role
+CLOCK = _reliable(10, latched=False)
+OBSERVER = _reliable(1000, latched=True)
+COMMAND = _reliable(10, latched=False)
