@@ -33,11 +33,11 @@ from padai.predictor import GivenPredictor
 from padai.sim import EgoState, Observation
 from padai.trajectory import Trajectory
 from padai_ros import qos, topics
-from padai_ros.convert import (ego_state_from_msg, nanoseconds, observed_agents_from_msg,
-                               path_msg, predictions_from_msg, seconds, stamp, stop_trajectory,
+from padai_ros.convert import (ego_state_from_msg, observed_agents_from_msg, path_msg,
+                               predictions_from_msg, seconds, stamp, stop_trajectory,
                                trajectory_msg, visible_region_from_msg)
-from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node)
+from padai_ros.node import (StepInputs, declare_parameters, param, scenario_and_road, spin_node,
+                            subscribe_steps)
 
 
 @dataclass(frozen=True)
@@ -101,9 +101,7 @@ class PlannerNode(Node):
                 ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)]
         if self.given is not None:
             subs.append(('predictions', pm.PredictionArray, topics.PREDICTIONS))
-        for name, kind, topic in subs:
-            self.create_subscription(kind, topic, guarded(self, topic, self.collector(name)),
-                                     qos.STEP)
+        subscribe_steps(self, self.inputs, subs, self.plan, qos.STEP, self.note_arrival)
         self.create_timer(0.05, self.check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.p.scenario:
             self.make(self.p.scenario)
@@ -122,28 +120,23 @@ class PlannerNode(Node):
             self.get_logger().info(f'planner {p.planner} ready for {scenario_name}')
         return self.planners[scenario_name]
 
-    def collector(self, name: str):
-        def put(msg) -> None:
-            ns = nanoseconds(msg.header.stamp)
-            if name == 'ego':
-                self.newest_ego = (ns, time.monotonic(), msg)
-            elif name in ('region', 'agents'):
-                self.newest_perception_ns = ns
-            got = self.inputs.put(name, ns, msg)  # None for a step answered already
-            if got is not None:
-                self.plan(got)
-        return put
+    def note_arrival(self, name: str, ns: int, msg) -> None:
+        """What the stale-input check needs: the newest ego state and perception stamp."""
+        if name == 'ego':
+            self.newest_ego = (ns, time.monotonic(), msg)
+        elif name in ('region', 'agents'):
+            self.newest_perception_ns = ns
 
     def plan(self, got: dict) -> None:
         t0 = time.perf_counter()
         status = got['status']
         if status.outcome != pm.EpisodeStatus.RUNNING:
             return  # the episode is over: nothing to drive
+        scenario, road = scenario_and_road(status.scenario)
         if status.step == 0 or self.planner is None or status.scenario != self.scenario:
             self.planner = self.make(status.scenario)
             self.scenario = status.scenario
-            self.planner.reset(scenario_and_road(status.scenario)[0])
-        scenario, road = scenario_and_road(status.scenario)
+            self.planner.reset(scenario)
         t = seconds(status.header.stamp)
         agents = observed_agents_from_msg(got['agents'])
         origin, _, polygon = visible_region_from_msg(got['region'])

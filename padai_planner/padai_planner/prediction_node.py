@@ -18,10 +18,10 @@ from padai.planners.padai_planner import make_predictor
 from padai.safety import SafetyConfig
 from padai.sim import Observation
 from padai_ros import qos, topics
-from padai_ros.convert import (ego_state_from_msg, nanoseconds, observed_agents_from_msg,
-                               predictions_msg, seconds, visible_region_from_msg)
-from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node)
+from padai_ros.convert import (ego_state_from_msg, observed_agents_from_msg, predictions_msg,
+                               seconds, visible_region_from_msg)
+from padai_ros.node import (StepInputs, declare_parameters, param, scenario_and_road, spin_node,
+                            subscribe_steps)
 
 _SAFETY = SafetyConfig()
 
@@ -44,20 +44,12 @@ class PredictionNode(Node):
         self.predictor = make_predictor(self.p.predictor)
         self.inputs = StepInputs(self.INPUTS)
         self.pub = self.create_publisher(pm.PredictionArray, topics.PREDICTIONS, qos.STEP)
-        for name, kind, topic in (('agents', pm.ObservedAgentArray, topics.OBSERVED_AGENTS),
-                                  ('region', pm.VisibleRegion, topics.VISIBLE_REGION),
-                                  ('ego', pm.EgoState, topics.EGO_STATE),
-                                  ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)):
-            self.create_subscription(kind, topic, guarded(self, topic, self.collector(name)),
-                                     qos.STEP)
+        subscribe_steps(self, self.inputs, (
+            ('agents', pm.ObservedAgentArray, topics.OBSERVED_AGENTS),
+            ('region', pm.VisibleRegion, topics.VISIBLE_REGION),
+            ('ego', pm.EgoState, topics.EGO_STATE),
+            ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)), self.predict, qos.STEP)
         self.get_logger().info(f'predictor: {self.predictor.name}')
-
-    def collector(self, name: str):
-        def put(msg) -> None:
-            got = self.inputs.put(name, nanoseconds(msg.header.stamp), msg)
-            if got is not None:
-                self.predict(got)
-        return put
 
     def predict(self, got: dict) -> None:
         t = seconds(got['status'].header.stamp)

@@ -16,11 +16,10 @@ from rclpy.node import Node
 
 from padai.perception import Perception, PerceptionConfig, sensor_origin
 from padai_ros import qos, topics
-from padai_ros.convert import (agents_from_msg, ego_state_from_msg, nanoseconds,
-                               observed_agents_msg, occluders_from_msg, seconds,
-                               visible_region_msg)
+from padai_ros.convert import (agents_from_msg, ego_state_from_msg, observed_agents_msg,
+                               occluders_from_msg, seconds, visible_region_msg)
 from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node)
+                            spin_node, subscribe_steps)
 
 _DEFAULT = PerceptionConfig()
 
@@ -51,25 +50,17 @@ class VisibilityNode(Node):
                                                 qos.STEP)
         self.pub_agents = self.create_publisher(pm.ObservedAgentArray, topics.OBSERVED_AGENTS,
                                                 qos.STEP)
-        sub = self.create_subscription
-        sub(pm.OccluderArray, topics.STATIC_OCCLUDERS,
-            guarded(self, topics.STATIC_OCCLUDERS, self.on_buildings), qos.LATCHED)
-        for name, kind, topic in (('ego', pm.EgoState, topics.EGO_STATE),
-                                  ('agents', pm.AgentArray, topics.AGENTS),
-                                  ('footprints', pm.OccluderArray, topics.DYNAMIC_OCCLUDERS),
-                                  ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)):
-            sub(kind, topic, guarded(self, topic, self.collector(name)), qos.STEP)
+        self.create_subscription(pm.OccluderArray, topics.STATIC_OCCLUDERS, guarded(
+            self, topics.STATIC_OCCLUDERS, self.on_buildings), qos.LATCHED)
+        subscribe_steps(self, self.inputs, (
+            ('ego', pm.EgoState, topics.EGO_STATE),
+            ('agents', pm.AgentArray, topics.AGENTS),
+            ('footprints', pm.OccluderArray, topics.DYNAMIC_OCCLUDERS),
+            ('status', pm.EpisodeStatus, topics.EPISODE_STATUS)), self.perceive, qos.STEP)
 
     def on_buildings(self, msg: pm.OccluderArray) -> None:
         self.buildings = occluders_from_msg(msg)
         self.perception = None  # rebuilt for the next step
-
-    def collector(self, name: str):
-        def put(msg) -> None:
-            got = self.inputs.put(name, nanoseconds(msg.header.stamp), msg)
-            if got is not None:
-                self.perceive(got)
-        return put
 
     def perceive(self, got: dict) -> None:
         status = got['status']

@@ -16,7 +16,7 @@ import dataclasses
 import functools
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import rclpy
@@ -25,11 +25,12 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 
 from padai.road import RoadMap
 from padai.scenario import Scenario, load_scenario
 from padai.sim import build_road
-from padai_ros.convert import BadMessage
+from padai_ros.convert import BadMessage, nanoseconds
 
 T = TypeVar('T')
 
@@ -131,6 +132,27 @@ class StepInputs:
         self.by_stamp.clear()
         self.done_ns = -1
         self.starting = False
+
+
+def subscribe_steps(node: Node, inputs: StepInputs,
+                    subscriptions: Sequence[tuple[str, type, str]],
+                    on_step: Callable[[dict[str, Any]], None], profile: QoSProfile,
+                    on_message: Callable[[str, int, Any], None] | None = None) -> None:
+    """Subscribe `node` to each (input name, message type, topic), guarded; every message goes
+    into `inputs` (by its header stamp) and `on_step(messages by name)` runs when a step is
+    complete. `on_message(name, stamp_ns, msg)`, if given, sees every message first."""
+    def collector(name: str) -> Callable[[Any], None]:
+        def put(msg: Any) -> None:
+            ns = nanoseconds(msg.header.stamp)
+            if on_message is not None:
+                on_message(name, ns, msg)
+            got = inputs.put(name, ns, msg)
+            if got is not None:
+                on_step(got)
+        return put
+
+    for name, kind, topic in subscriptions:
+        node.create_subscription(kind, topic, guarded(node, topic, collector(name)), profile)
 
 
 @functools.lru_cache(maxsize=8)
