@@ -37,6 +37,7 @@ from rclpy.node import Node
 from padai_msgs.msg import EgoState, EpisodeStatus
 from padai_msgs.srv import ResetEpisode
 from padai_ros import qos, topics
+from padai_ros.node import spin_node
 
 
 class FakeSim(Node):
@@ -81,15 +82,7 @@ class FakeSim(Node):
         self.k += 1
 
 
-rclpy.init(args=sys.argv)
-node = FakeSim()
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-    pass
-finally:
-    node.destroy_node()
-    rclpy.try_shutdown()
+sys.exit(spin_node(FakeSim))
 '''
 
 # A stand-in for the planner: one Decision per EgoState, stamped alike, computed in
@@ -98,11 +91,11 @@ finally:
 FAKE_PLANNER = '''
 import sys
 
-import rclpy
 from rclpy.node import Node
 
 from padai_msgs.msg import Decision, EgoState
 from padai_ros import qos, topics
+from padai_ros.node import spin_node
 
 
 class FakePlanner(Node):
@@ -118,15 +111,7 @@ class FakePlanner(Node):
         self.pub.publish(msg)
 
 
-rclpy.init(args=sys.argv)
-node = FakePlanner()
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-    pass
-finally:
-    node.destroy_node()
-    rclpy.try_shutdown()
+sys.exit(spin_node(FakePlanner))
 '''
 
 # A ROS node that ignores SIGINT and SIGTERM and starts a child of its own: only SIGKILL to
