@@ -23,7 +23,7 @@ from padai.polynomial import evaluate, quintic
 from padai.road import Polyline
 from padai.scenario import Scenario, VehicleLimits
 from padai.sim import EgoState
-from padai.trajectory import Trajectory
+from padai.trajectory import Trajectory, turn_in_place
 
 
 def quartic(x0: float, v0: float, a0: float, v1: float, a1: float,
@@ -143,7 +143,8 @@ def check_feasible(prim: Primitive, limits: VehicleLimits,
     lat = (prim.v_mps ** 2 * np.abs(prim.curvature_1pm)).max()
     if lat > config.lat_accel_max_mps2:
         return f'lateral acceleration {lat:.2f} > {config.lat_accel_max_mps2} m/s^2'
-    return None
+    # Below curvature_min_speed_mps too: sliding sideways from standstill is a pivot.
+    return turn_in_place(prim.x_m, prim.y_m, prim.yaw_rad, limits.curvature_max_1pm)
 
 
 @dataclass(frozen=True)

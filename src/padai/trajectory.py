@@ -13,6 +13,23 @@ from padai.scenario import VehicleLimits
 # Trajectories may exceed the ego's limits by this factor before they are refused (numerical
 # differentiation of sampled plans is not exact).
 _LIMIT_SLACK = 1.05
+# Heading change allowed between two samples on top of curvature_max x distance [rad]: sampling
+# noise at walking pace, far below a pivot.
+_TURN_TOLERANCE_RAD = 0.05
+
+
+def turn_in_place(x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
+                  curvature_max_1pm: float) -> str | None:
+    """Why the poses turn faster than the car can steer over the distance it covers (a car
+    cannot pivot: |yaw change| <= curvature_max x distance between samples), or None."""
+    ds = np.hypot(np.diff(x_m), np.diff(y_m))
+    turn = np.abs(wrap_angle(np.diff(yaw_rad)))
+    excess = turn - (curvature_max_1pm * _LIMIT_SLACK * ds + _TURN_TOLERANCE_RAD)
+    if len(excess) and excess.max() > 0.0:
+        k = int(np.argmax(excess))
+        return (f'yaw turns {turn[k]:.2f} rad over {ds[k]:.2f} m (curvature limit '
+                f'{curvature_max_1pm} 1/m)')
+    return None
 
 
 @dataclass(frozen=True)
@@ -66,7 +83,7 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
 
     Refuses: empty or mismatched arrays, non-finite values, non-increasing time, a plan that
     does not cover [now, now + dt], one that starts more than `start_tolerance_m` from the ego,
-    reversing, and accelerations or curvatures beyond the ego's limits.
+    reversing, accelerations or curvatures beyond the ego's limits, and turning in place.
     """
     n = len(traj.t_s)
     arrays = (traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2)
@@ -107,4 +124,4 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
             kappa = (np.abs(wrap_angle(np.diff(travel))) / ds[moving][1:]).max()
             if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
                 return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
-    return None
+    return turn_in_place(traj.x_m, traj.y_m, traj.yaw_rad, limits.curvature_max_1pm)

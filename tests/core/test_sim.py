@@ -78,6 +78,8 @@ def circle(obs, radius):
     (lambda o: dataclasses.replace(hold(o), v_mps=-hold(o).v_mps), 'reverses'),
     (lambda o: dataclasses.replace(hold(o), yaw_rad=np.linspace(0, 3, 31)), 'yaw disagrees'),
     (lambda o: circle(o, radius=3.0), 'curvature'),
+    (lambda o: dataclasses.replace(  # stands still and turns on the spot
+        hold(o, v=0.0), yaw_rad=np.where(np.arange(31) > 0, -1.57, o.ego.yaw_rad)), 'yaw turns'),
 ])
 def test_bad_trajectories_are_refused_and_the_ego_brakes_in_lane(make, words):
     sim = Simulator(load_scenario('crossroad'))

@@ -75,6 +75,18 @@ def test_infeasible_primitives_are_flagged(v0, v1, d1, words):
     assert prim.infeasible is not None and words in prim.infeasible
 
 
+@pytest.mark.parametrize('v1, d1', [(0.0, 1.0), (0.5, 1.0), (0.0, 3.5)])
+def test_sliding_sideways_from_standstill_is_flagged_as_a_pivot(v1, d1):
+    # Below the curvature check's speed floor the primitive's yaw jumps to ~90 degrees while it
+    # covers almost no distance: a car cannot do that (it used to be accepted, and the ego
+    # turned on the spot in the overtake).
+    prim = generate(FrenetState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), v1, d1, STRAIGHT, 0.0, LIMITS)
+    assert prim.infeasible is not None and 'yaw turns' in prim.infeasible
+    moving = generate(FrenetState(0.0, 8.0, 0.0, 0.0, 0.0, 0.0), 10.0, 3.5, STRAIGHT, 0.0,
+                      LIMITS)
+    assert moving.infeasible is None
+
+
 def test_reversing_is_flagged():
     prim = generate(FrenetState(0.0, 1.0, -3.0, 0.0, 0.0, 0.0), 0.0, 0.0, STRAIGHT, 0.0, LIMITS)
     assert prim.infeasible is not None and 'reverses' in prim.infeasible
