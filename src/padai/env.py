@@ -165,6 +165,14 @@ class PadaiEnv(gym.Env):
         self.episode_count = 0  # episodes started, for the curriculum
         self._obs: Observation | None = None
 
+    @property
+    def last_observation(self) -> Observation:
+        """What the ego perceived after the last reset or step (the simulator's view, before
+        it is vectorised), e.g. for a scripted teacher (`padai.teacher`)."""
+        if self._obs is None:
+            raise RuntimeError('call reset() before last_observation')
+        return self._obs
+
     def curriculum_bias(self) -> float:
         """Arrival bias of the next episode: linear from the start value to 0."""
         c = self.config

@@ -357,7 +357,8 @@ def _seed_everything(seed: int) -> None:
 def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
           policy_cfg: PolicyConfig = PolicyConfig(), resume: Path | None = None,
           env_meta: Mapping[str, Any] | None = None,
-          progress: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+          progress: Callable[[int, dict[str, float]], None] | None = None,
+          pretrain: Callable[[ActorCritic], dict[str, float]] | None = None) -> TrainResult:
     """Train the actor-critic with PPO on environments from `make_env` (a picklable zero-
     argument factory); write scalars, checkpoints and the training curve under `out_dir`.
 
@@ -365,7 +366,9 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
     the environments start fresh episodes, so a resumed run is not bit-identical to an
     uninterrupted one). `env_meta`: environment settings stored in checkpoints. `progress`:
     called after every update with (global_step, scalars), eval/* included after an
-    evaluation.
+    evaluation. `pretrain`: called with the fresh actor-critic before the first rollout (not on
+    resume), e.g. behaviour cloning (`padai.teacher.kickstart`); its scalars are logged at
+    step 0.
     """
     out_dir = Path(out_dir)
     _seed_everything(cfg.seed)
@@ -420,6 +423,11 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
                 best_eval = key
                 checkpoint(out_dir / 'best.pt')
             return last_eval
+
+        if pretrain is not None and resume is None:
+            if cfg.norm_obs:
+                raise ValueError('pretrain: not with norm_obs (the cloning sees raw observations)')
+            log.add(global_step, {**pretrain(agent), **run_eval()})
 
         raw, _ = envs.reset(seed=env_seeds(cfg.seed, global_step, cfg.num_envs))
         raw_t = obs_to_torch(raw, device)

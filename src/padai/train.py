@@ -60,6 +60,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='episodes (per environment) over which the bias falls to 0')
     p.add_argument('--time-cost', type=float, default=None,
                    help='reward cost per second of driving (RewardConfig.time_cost_per_s)')
+    t = p.add_argument_group('kick-start from a scripted teacher (padai.teacher)')
+    t.add_argument('--teacher', default=None,
+                   help='behaviour-clone this teacher before PPO (known: overtake)')
+    t.add_argument('--teacher-episodes', type=int, default=None,
+                   help='demonstration episodes (PretrainConfig.episodes)')
+    t.add_argument('--teacher-epochs', type=int, default=None,
+                   help='passes over the demonstrations (PretrainConfig.epochs)')
     g = p.add_argument_group('ablations (paper Sec. IV-D)')
     g.add_argument('--no-visible-region', action='store_true',
                    help='drop the visible-region polylines from the observation')
@@ -121,9 +128,19 @@ def run(args: argparse.Namespace) -> int:
     PadaiEnv(env_cfg).close()  # fail here, in this process, on a bad scenario or mode
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
+    pretrain = None
+    if args.teacher is not None:
+        from padai.teacher import kickstart, PretrainConfig
+
+        given = {'episodes': args.teacher_episodes, 'epochs': args.teacher_epochs}
+        pre = PretrainConfig(teacher=args.teacher,
+                             **{k: v for k, v in given.items() if v is not None})
+        pretrain = partial(kickstart, make_env=partial(PadaiEnv, env_cfg), config=pre,
+                           seed=cfg.seed, gamma=cfg.gamma)
     settings = {'env': to_plain(env_cfg), 'ppo': to_plain(asdict(cfg)),
                 'policy': to_plain(asdict(policy_cfg)),
-                'resume': None if args.resume is None else str(args.resume)}
+                'resume': None if args.resume is None else str(args.resume),
+                'pretrain': None if pretrain is None else to_plain(pre)}
     (args.out / 'config.json').write_text(json.dumps(settings, indent=2) + '\n')
 
     bar = Progress(cfg.total_steps, f'train {args.scenario}')
@@ -139,9 +156,13 @@ def run(args: argparse.Namespace) -> int:
                      + ('' if ret is None else f' return {ret:.2f}'))
         bar.update(step)
 
+    if pretrain is not None:
+        print(f'behaviour cloning the {pre.teacher} teacher ({pre.episodes} episodes) first',
+              flush=True)
     try:
         result = train(cfg, partial(PadaiEnv, env_cfg), args.out, policy_cfg,
-                       resume=args.resume, env_meta=to_plain(env_cfg), progress=progress)
+                       resume=args.resume, env_meta=to_plain(env_cfg), progress=progress,
+                       pretrain=pretrain)
     finally:
         bar.close()
     print(f'trained {result.global_step} steps; wrote {result.last_checkpoint}, '
