@@ -6,9 +6,10 @@ from padai.planners.emp import EmPlanner
 from padai.planners.padai_planner import PadaiPlanner
 from padai.planners.rsa import RsaPlanner
 from padai.planners.soap import SoapPlanner
+from padai.planners.soap_fast import SoapFastPlanner
 
 PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'padai': PadaiPlanner,
-            'rsa': RsaPlanner, 'soap': SoapPlanner}
+            'rsa': RsaPlanner, 'soap': SoapPlanner, 'soap_fast': SoapFastPlanner}
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:

@@ -108,25 +108,34 @@ class SoapPlanner:
             return hidden_points(xy, poly, sensor_xy, sc.sensor.range_m, boxes, self.p.shadow)
         return fn
 
-    def _predict(self, state: ShadowState, node: _Node, tracked: Tracked) -> ShadowState:
-        """The shadows the ego would have at `node`, seeing from its pose (newly seen space is
-        empty; the tracked cars, at constant velocity, occlude)."""
+    def _occluders(self, tracked: Tracked, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The tracked cars' boxes [N, 4, 2] at t_s and every occluding edge [M, 2, 2]."""
+        boxes = tracked.boxes(t_s)
+        edges = np.concatenate([self.edges, occluder_edges(boxes)]) if len(boxes) else self.edges
+        return boxes, edges
+
+    def _node_view(self, node: _Node, tracked: Tracked):
+        """What the ego would see at `node`: the lane-point visibility test of its pose."""
         path = self.world.tracks[0].path
         x, y = (float(c) for c in path.position(node.p, node.l))
         yaw = float(path.heading(node.p))
         origin = sensor_origin(x, y, yaw, self.scenario.sensor.mount_x_m)
-        boxes = tracked.boxes(node.t)
-        edges = np.concatenate([self.edges, occluder_edges(boxes)]) if len(boxes) else self.edges
+        boxes, edges = self._occluders(tracked, node.t)
         region = visible_region(origin, self.scenario.sensor.range_m, edges)
+        return self._hidden_fn(region, origin, boxes)
+
+    def _predict(self, state: ShadowState, node: _Node, tracked: Tracked) -> ShadowState:
+        """The shadows the ego would have at `node`, seeing from its pose (newly seen space is
+        empty; the tracked cars, at constant velocity, occlude)."""
         return step_shadows(self.world.tracks, state, node.t, node.p,
-                            self._hidden_fn(region, origin, boxes), self.world.hidden,
-                            self.p.shadow)
+                            self._node_view(node, tracked), self.world.hidden, self.p.shadow)
 
     # -- search ----------------------------------------------------------------------------------
-    def _children(self, n: _Node):
+    def _moves(self, n: _Node):
+        """SOAP's lateral moves from n that our ego can make: (dl, l_new, a_lat, j_lo, j_hi),
+        the progress steps j * grid_p within the friction circle left by each."""
         p, dt = self.p, self.p.step_s
         a_dec, a_acc = self.ego_dyn.a_dec_mps2, self.ego_dyn.a_acc_mps2
-        kappa = self.scenario.ego.limits.curvature_max_1pm
         k_max = int(round(a_dec * dt * dt / 4.0 / p.grid_l_m + 1e-9))
         for k in range(-k_max, k_max + 1):
             dl = k * p.grid_l_m
@@ -137,8 +146,14 @@ class SoapPlanner:
             a_lon = math.sqrt(max(a_dec * a_dec - a_lat * a_lat, 0.0))
             lo = n.v * dt - 0.5 * a_lon * dt * dt
             hi = n.v * dt + 0.5 * min(a_acc, a_lon) * dt * dt
-            for j in range(int(math.ceil(max(lo, 0.0) / p.grid_p_m - 1e-9)),
-                           int(math.floor(hi / p.grid_p_m + 1e-9)) + 1):
+            yield (dl, l_new, a_lat, int(math.ceil(max(lo, 0.0) / p.grid_p_m - 1e-9)),
+                   int(math.floor(hi / p.grid_p_m + 1e-9)))
+
+    def _children(self, n: _Node):
+        p, dt = self.p, self.p.step_s
+        kappa = self.scenario.ego.limits.curvature_max_1pm
+        for dl, l_new, a_lat, j_lo, j_hi in self._moves(n):
+            for j in range(j_lo, j_hi + 1):
                 dp = j * p.grid_p_m
                 if abs(dl) > 3.0 * dp + 1e-9:
                     continue
@@ -151,6 +166,10 @@ class SoapPlanner:
                 if dl and a_lat > kappa * min(n.v, v) ** 2:
                     continue
                 yield _Node(n.p + dp, l_new, v, n.t + dt, a, dl)
+
+    def _safe_children(self, n: _Node, view: Snapshot) -> list[_Node]:
+        """The children from which the ego wins the game of `view`, in `_children`'s order."""
+        return [c for c in self._children(n) if is_safe(self.world, view, c.p, c.l, c.v, c.t)]
 
     def _cost(self, n: _Node) -> float:
         w, half = self.world.lane_width_m, 0.5 * self.scenario.ego.width_m
@@ -192,9 +211,7 @@ class SoapPlanner:
                 state = self._predict(views[parents[i]][0], node, tracked)
                 views[i] = (state, snapshot(self.world, state, tracked))
             view = views.get(i, views[0])[1]
-            for child in self._children(node):
-                if not is_safe(self.world, view, child.p, child.l, child.v, child.t):
-                    continue
+            for child in self._safe_children(node, view):
                 nodes.append(child)
                 parents.append(i)
                 g2 = g + self._cost(child)

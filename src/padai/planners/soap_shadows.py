@@ -262,13 +262,25 @@ def window(track: Track, ego_s_m: float, p: ShadowParams) -> tuple[int, int]:
 def step_shadows(tracks: tuple[Track, ...], state: ShadowState, t_s: float, ego_s_m: float,
                  hidden_fn: HiddenFn, dyn: Dynamics, p: ShadowParams) -> ShadowState:
     """Grow every shadow to t_s and re-scan the tracks with what is hidden now."""
-    out = []
-    for k, track in enumerate(tracks):
+    scans = []
+    for track in tracks:
         i0, i1 = window(track, ego_s_m, p)
+        scans.append((i0, i1, hidden_fn(track.xy[i0:i1])))
+    return scan_shadows(tracks, state, t_s, scans, dyn, p)
+
+
+Scan = tuple[int, int, np.ndarray]  # a track's window [i0, i1) and its samples' hidden flags
+
+
+def scan_shadows(tracks: tuple[Track, ...], state: ShadowState, t_s: float,
+                 scans: list[Scan] | tuple[Scan, ...], dyn: Dynamics, p: ShadowParams
+                 ) -> ShadowState:
+    """Grow every shadow to t_s and re-scan track k with scans[k] = (i0, i1, hidden [i1 - i0])."""
+    out = []
+    for k, (track, (i0, i1, hidden)) in enumerate(zip(tracks, scans)):
         grown = None
         if state.t_s is not None:
             grown = tuple(grow(sh, t_s - state.t_s, dyn) for sh in state.shadows[k])
-        hidden = hidden_fn(track.xy[i0:i1])
         out.append(rescan(grown, track.s_grid[i0:i1], hidden, t_s, track.kind, dyn, p))
     return ShadowState(t_s, tuple(out))
 
