@@ -28,9 +28,10 @@ import numpy as np
 import shapely
 import torch
 
-from padai.env import PadaiEnv
+from padai.env import EnvConfig, PadaiEnv
 from padai.model import ActorCritic
 from padai.sim import Observation
+from padai.smp import frenet_state, generate
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,17 @@ class OvertakeTeacher:
     by more is infeasible at the ego's 3.5 m/s^2)."""
 
     def __call__(self, obs: Observation) -> tuple[float, float]:
-        """(v_xe, d_ye) for this observation."""
+        """(v_xe, d_ye) for this observation: the wanted end conditions, or the same speed at
+        the current lateral offset when the wanted primitive is not feasible (from standstill
+        no lateral change is, and asking for one again and again would park the ego)."""
+        v, d = self.wanted(obs)
+        path = obs.road.route_path
+        prim = generate(frenet_state(obs.ego, path), v, d, path, obs.t_s,
+                        obs.scenario.ego.limits)
+        return (v, d) if prim.infeasible is None else (v, float(obs.ego.d_m))
+
+    def wanted(self, obs: Observation) -> tuple[float, float]:
+        """The end conditions the rules ask for (see the class docstring)."""
         ego, path = obs.ego, obs.road.route_path
         v_limit = max(obs.road.lanes[i].speed_limit_mps for i in obs.road.ego_route)
         faster = min(ego.v_mps + self.speed_step_mps, v_limit)
@@ -212,3 +223,52 @@ def kickstart(agent: ActorCritic, make_env: Callable[[], PadaiEnv], config: Pret
               seed: int, gamma: float) -> dict[str, float]:
     """Collect demonstrations and clone them into `agent` (see the module docstring)."""
     return behaviour_clone(agent, collect(make_env, config, seed, gamma), config, seed)
+
+
+def evaluate_teacher(config: EnvConfig, teacher: str, episodes: int, seed: int
+                     ) -> dict[str, float | None]:
+    """The clean teacher on `padai eval`'s episodes (`evaluate.episode_jobs`: the same modes and
+    simulator seeds), driven through PadaiEnv: success, collision and timeout rates and the
+    mean speed of the successful episodes (`rollout.mean_speed`, as `padai eval`)."""
+    from padai.evaluate import episode_jobs
+    from padai.rollout import mean_speed
+
+    env, policy = PadaiEnv(config), TEACHERS[teacher]()
+    outcomes, speeds = [], []
+    for _, mode, sim_seed in episode_jobs(env.scenario.mode_names, episodes, seed):
+        env.reset(options={'mode': mode, 'sim_seed': sim_seed})
+        done, info = False, {}
+        while not done:
+            action = env.end_conditions.to_action(*policy(env.last_observation))
+            _, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        outcomes.append(info['outcome'])
+        if info['outcome'] == 'success':
+            speeds.append(mean_speed(env.sim.record))
+    n = len(outcomes)
+    return {'success_rate': outcomes.count('success') / n,
+            'collision_rate': outcomes.count('collision') / n,
+            'timeout_rate': outcomes.count('timeout') / n,
+            'mean_speed_mps': float(np.mean(speeds)) if speeds else None}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m padai.teacher --scenario overtake --episodes 100 --seed 1000`: the teacher
+    alone on the evaluation episodes (the reference for what cloning starts from)."""
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog='python -m padai.teacher', description=main.__doc__)
+    p.add_argument('--scenario', default='overtake')
+    p.add_argument('--teacher', default='overtake', choices=sorted(TEACHERS))
+    p.add_argument('--episodes', type=int, default=100)
+    p.add_argument('--seed', type=int, default=1000)
+    args = p.parse_args(argv)
+    result = evaluate_teacher(EnvConfig(scenario=args.scenario), args.teacher, args.episodes,
+                              args.seed)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

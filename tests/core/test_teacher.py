@@ -3,6 +3,7 @@
 the actor towards its actions, the same way for the same seed."""
 
 import csv
+import dataclasses
 import json
 from functools import partial
 
@@ -59,9 +60,19 @@ def test_teacher_does_not_commit_while_the_opposing_lane_is_not_seen_clear():
     assert d == teacher.probe_offset_m and v <= obs.ego.v_mps
 
 
+def test_teacher_never_asks_for_an_infeasible_lateral_move():
+    env, teacher = PadaiEnv(OVERTAKE), OvertakeTeacher()
+    env.reset(seed=0, options={'mode': 'none'})
+    obs = env.last_observation
+    parked = dataclasses.replace(obs, ego=dataclasses.replace(obs.ego, v_mps=0.0, a_mps2=0.0))
+    wanted = teacher.wanted(parked)
+    assert wanted[1] == teacher.probe_offset_m  # from standstill: infeasible (a pivot)
+    assert teacher(parked) == (wanted[0], parked.ego.d_m)
+
+
 def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic():
     make = partial(PadaiEnv, OVERTAKE)
-    cfg = PretrainConfig(episodes=2, epochs=10, minibatch=32)
+    cfg = PretrainConfig(episodes=2, epochs=25, minibatch=8)
     demos = collect(make, cfg, seed=3, gamma=0.99)
     assert len(demos.actions) == len(demos.returns) == len(demos.obs['vectors']) > 10
     assert demos.successes <= demos.episodes == 2
@@ -81,7 +92,7 @@ def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic()
         return agent, before, mse(agent)
 
     agent, before, after = fitted()
-    assert after < 0.8 * before
+    assert after < 0.5 * before
     assert torch.allclose(agent.action_logstd, torch.full((2,), cfg.logstd))
     again, _, _ = fitted()
     for a, b in zip(agent.state_dict().values(), again.state_dict().values()):
