@@ -28,8 +28,9 @@ import numpy as np
 import shapely
 import torch
 
-from padai.env import EnvConfig, PadaiEnv
+from padai.env import EnvConfig, PadaiEnv, route_speed_limit_mps
 from padai.model import ActorCritic
+from padai.ppo import obs_to_torch, stack_obs
 from padai.sim import Observation
 from padai.smp import frenet_state, generate
 
@@ -73,8 +74,7 @@ class OvertakeTeacher:
     def wanted(self, obs: Observation) -> tuple[float, float]:
         """The end conditions the rules ask for (see the class docstring)."""
         ego, path = obs.ego, obs.road.route_path
-        v_limit = max(obs.road.lanes[i].speed_limit_mps for i in obs.road.ego_route)
-        faster = min(ego.v_mps + self.speed_step_mps, v_limit)
+        faster = min(ego.v_mps + self.speed_step_mps, route_speed_limit_mps(obs.road))
         d_opposing = obs.scenario.ego.lateral_offset_range_m[1]
         trucks = [a for a in obs.agents if a.agent_class == 'truck']
         if not trucks:
@@ -178,8 +178,7 @@ def collect(make_env: Callable[[], PadaiEnv], config: PretrainConfig, seed: int,
             returns.extend(reversed(out))
     finally:
         env.close()
-    stacked = {key: np.stack([o[key] for o in obs_list]) for key in obs_list[0]}
-    return Demonstrations(stacked, np.array(actions, dtype=np.float32),
+    return Demonstrations(stack_obs(obs_list), np.array(actions, dtype=np.float32),
                           np.array(returns, dtype=np.float32), successes, config.episodes)
 
 
@@ -188,8 +187,7 @@ def behaviour_clone(agent: ActorCritic, demos: Demonstrations, config: PretrainC
     """Fit the actor's mean to the teacher's actions and the critic to the returns (MSE);
     then set the action log-std. Returns pretrain/* scalars (losses of the last epoch)."""
     gen = torch.Generator().manual_seed(seed)
-    obs = {k: torch.as_tensor(v) for k, v in demos.obs.items()}
-    obs = {k: v.float() if v.is_floating_point() else v for k, v in obs.items()}
+    obs = obs_to_torch(demos.obs)
     # tanh never reaches +-1: aim a little inside, where the gradient is alive.
     target = torch.as_tensor(demos.actions).clamp(-0.97, 0.97)
     returns = torch.as_tensor(demos.returns)
