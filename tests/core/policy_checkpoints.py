@@ -66,3 +66,21 @@ def reference_env(checkpoint: Path) -> tuple[PadaiEnv, object, object]:
     ckpt = load_checkpoint(checkpoint)
     agent, normalizer = policy_from_checkpoint(ckpt)
     return PadaiEnv(from_plain(EnvConfig, ckpt['env'])), agent, normalizer
+
+
+# The smallest `padai train` run: one rollout of 32 steps in one in-process env, one epoch.
+TINY_RUN = ('--total-steps', '32', '--num-envs', '1', '--num-steps', '32', '--sync',
+            '--eval-every', '0', '--eval-episodes', '1', '--update-epochs', '1',
+            '--no-tensorboard')
+
+
+def train_cli(*argv: str) -> int:
+    """`padai train ARGV` through the CLI, restoring torch's thread count afterwards (the
+    command sets it for the learner)."""
+    from padai.cli import main
+
+    threads = torch.get_num_threads()
+    try:
+        return main(['train', *argv])
+    finally:
+        torch.set_num_threads(threads)

@@ -10,11 +10,11 @@ from functools import partial
 import numpy as np
 import torch
 
-from padai.cli import main
 from padai.env import EnvConfig, PadaiEnv
 from padai.model import build_actor_critic, PolicyConfig
 from padai.ppo import obs_to_torch
 from padai.teacher import behaviour_clone, collect, OvertakeTeacher, PretrainConfig
+from policy_checkpoints import TINY_RUN, train_cli
 
 OVERTAKE = EnvConfig(scenario='overtake')
 
@@ -100,16 +100,10 @@ def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic()
 
 
 def test_train_with_a_teacher_clones_first_and_logs_it(tmp_path):
-    threads = torch.get_num_threads()
     out = tmp_path / 'kick'
-    try:
-        assert main(['train', '--scenario', 'overtake', '--total-steps', '32',
-                     '--out', str(out), '--num-envs', '1', '--num-steps', '32', '--sync',
-                     '--eval-every', '0', '--eval-episodes', '1', '--update-epochs', '1',
-                     '--no-tensorboard', '--width', '16', '--teacher', 'overtake',
-                     '--teacher-episodes', '1', '--teacher-epochs', '1']) == 0
-    finally:
-        torch.set_num_threads(threads)
+    assert train_cli('--scenario', 'overtake', '--out', str(out), *TINY_RUN, '--width', '16',
+                     '--teacher', 'overtake', '--teacher-episodes', '1',
+                     '--teacher-epochs', '1') == 0
     settings = json.loads((out / 'config.json').read_text())
     assert settings['pretrain']['teacher'] == 'overtake'
     assert settings['pretrain']['episodes'] == 1
@@ -121,7 +115,6 @@ def test_train_with_a_teacher_clones_first_and_logs_it(tmp_path):
 
 
 def test_unknown_teacher_is_refused(tmp_path, capsys):
-    assert main(['train', '--scenario', 'overtake', '--total-steps', '32', '--out',
-                 str(tmp_path / 'x'), '--num-envs', '1', '--num-steps', '32', '--sync',
-                 '--teacher', 'crossroad']) == 2
+    assert train_cli('--scenario', 'overtake', '--out', str(tmp_path / 'x'), *TINY_RUN,
+                     '--teacher', 'crossroad') == 2
     assert "teacher: unknown 'crossroad'" in capsys.readouterr().err

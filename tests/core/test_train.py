@@ -5,7 +5,6 @@ import argparse
 import subprocess
 import sys
 
-import torch
 
 from padai.checkpoint import from_plain, load_checkpoint, policy_from_checkpoint
 from padai.cli import main
@@ -13,6 +12,7 @@ from padai.env import EnvConfig, PadaiEnv
 from padai.model import GridEncoder, VectorNetEncoder
 from padai.ppo import obs_to_torch, stack_obs
 from padai.train import add_arguments, env_config, ppo_config
+from policy_checkpoints import TINY_RUN, train_cli
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -53,15 +53,11 @@ def test_bad_settings_fail_clearly(tmp_path, capsys):
 
 
 def test_short_training_on_padai_env(tmp_path, capsys):
-    threads = torch.get_num_threads()
     out = tmp_path / 'run'
-    try:
-        assert main(['train', '--scenario', 't_intersection', '--total-steps', '64',
-                     '--out', str(out), '--num-envs', '2', '--num-steps', '32', '--sync',
-                     '--eval-episodes', '1', '--update-epochs', '1', '--no-tensorboard',
-                     '--width', '16', '--t-exec', '2.0']) == 0
-    finally:
-        torch.set_num_threads(threads)
+    assert train_cli('--scenario', 't_intersection', '--total-steps', '64', '--out', str(out),
+                     '--num-envs', '2', '--num-steps', '32', '--sync', '--eval-episodes', '1',
+                     '--update-epochs', '1', '--no-tensorboard', '--width', '16',
+                     '--t-exec', '2.0') == 0
     out_text = capsys.readouterr().out
     assert 'step 64: eval return' in out_text and 'trained 64 steps' in out_text
     for name in ('last.pt', 'best.pt', 'scalars.csv', 'training_curve.png', 'config.json'):
@@ -78,14 +74,8 @@ def test_short_training_on_padai_env(tmp_path, capsys):
 
 
 def test_grid_ablation_trains_the_cnn(tmp_path):
-    threads = torch.get_num_threads()
     out = tmp_path / 'grid'
-    try:
-        assert main(['train', '--scenario', 'crossroad', '--total-steps', '32',
-                     '--out', str(out), '--num-envs', '1', '--num-steps', '32', '--sync',
-                     '--eval-every', '0', '--eval-episodes', '1', '--update-epochs', '1',
-                     '--no-tensorboard', '--grid', '--no-safety', '--t-exec', '2.0']) == 0
-    finally:
-        torch.set_num_threads(threads)
+    assert train_cli('--scenario', 'crossroad', '--out', str(out), *TINY_RUN, '--grid',
+                     '--no-safety', '--t-exec', '2.0') == 0
     agent, _ = policy_from_checkpoint(out / 'last.pt')
     assert isinstance(agent.encoder, GridEncoder)
