@@ -370,6 +370,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
     resume), e.g. behaviour cloning (`padai.teacher.kickstart`); its scalars are logged at
     step 0.
     """
+    if pretrain is not None and resume is None and cfg.norm_obs:
+        raise ValueError('pretrain: not with norm_obs (the cloning sees raw observations)')
     out_dir = Path(out_dir)
     _seed_everything(cfg.seed)
     was_deterministic = torch.are_deterministic_algorithms_enabled()
@@ -425,8 +427,6 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             return last_eval
 
         if pretrain is not None and resume is None:
-            if cfg.norm_obs:
-                raise ValueError('pretrain: not with norm_obs (the cloning sees raw observations)')
             log.add(global_step, {**pretrain(agent), **run_eval()})
 
         raw, _ = envs.reset(seed=env_seeds(cfg.seed, global_step, cfg.num_envs))
