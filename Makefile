@@ -8,16 +8,25 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench baselines clean distclean
+.PHONY: setup lint test test-fast demo bench baselines clean distclean
 
 setup:
 	scripts/setup.sh
 
-# A private DDS domain per run and discovery on localhost only, so parallel runs (and other ROS
-# users of the network) never see each other's topics.
-test: setup
+# ruff with the project's settings (pyproject.toml): 99 columns, single quotes, pyflakes.
+lint: setup
+	$(IN_ENV) ruff check .
+
+# The whole suite (what CI runs), after the lint. A private DDS domain per run and discovery on
+# localhost only, so parallel runs (and other ROS users of the network) never see each other's
+# topics.
+test: lint
 	$(IN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
 	  scripts/with_ros_domain.sh python -m pytest tests $(PYTEST_ARGS)
+
+# The core unit tier: no ROS, nothing marked slow; a couple of minutes.
+test-fast: setup
+	$(IN_ENV) python -m pytest tests/core -m 'not slow' $(PYTEST_ARGS)
 
 # The ROS 2 stack (four node processes, lockstep) on each scenario with the best planner there
 # is: Pad-AI with the shipped policy (models/<scenario>/policy.pt). Per scenario: the results
@@ -31,7 +40,7 @@ demo: setup
 	done
 
 bench: setup
-	$(IN_ENV) python -m padai.bench
+	$(IN_ENV) python -m padai.tools.bench
 
 # The baselines' table in the README: 100 episodes per scenario and planner, seeds 1000-1099
 # (never used for training), then the paper-style table and figures.

@@ -12,10 +12,10 @@ import cProfile
 import pstats
 import time
 
-from padai.evaluate import run_one
+from padai.evaluation.evaluate import run_one
 from padai.planners import make_planner
-from padai.scenario import load_scenario
-from padai.sim import Simulator
+from padai.sim.simulator import Simulator
+from padai.world.scenario import load_scenario
 
 
 def main() -> None:

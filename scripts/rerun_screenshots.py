@@ -2,7 +2,7 @@
 
     python scripts/rerun_screenshots.py [--out docs/images] [--rrd-dir build/rerun]
 
-Each episode is logged with `padai.rerun_log.main` (what `padai rerun` runs) to an .rrd up to
+Each episode is logged with `padai.tools.rerun_log.main` (what `padai rerun` runs) to an .rrd up to
 a moment with an agent the ego cannot see yet. A headless native viewer (no window, no display:
 Vulkan in software, Mesa's lavapipe, `apt-get install mesa-vulkan-drivers`), listening on
 127.0.0.1 only, opens the file, and once it has had time to load it writes a screenshot of its
@@ -17,8 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from padai import rerun_log
-from padai.planners.padai_planner import shipped_policy
+from padai.shipped import shipped_policy
+from padai.tools import rerun_log
 
 ROOT = Path(__file__).resolve().parents[1]
 # scenario, mode, seed, planner, until [s], camera (x, y, height [m]) or None to follow the ego

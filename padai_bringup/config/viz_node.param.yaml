@@ -1,5 +1,5 @@
 # Parameters of the Rerun visualisation node (padai_bringup viz_node); the fields of
-# padai.rerun_log.RerunSink, which holds their defaults and descriptions.
+# padai.tools.rerun_log.RerunSink, which holds their defaults and descriptions.
 /**:
   ros__parameters:
     mode: save  # spawn (a viewer on 127.0.0.1), save (an .rrd file) or connect

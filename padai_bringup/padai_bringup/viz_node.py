@@ -1,9 +1,9 @@
-"""Rerun visualisation of a running stack: every stack topic, logged with `padai.rerun_log`.
+"""Rerun visualisation of a running stack: every stack topic, logged with `padai.tools.rerun_log`.
 
     ros2 run padai_bringup viz_node --ros-args --params-file config/viz_node.param.yaml
     ros2 run padai_bringup viz_node --ros-args -p mode:=save -p path:=run.rrd
 
-Parameters: the fields of `padai.rerun_log.RerunSink` (`mode` spawn|save|connect, `path`,
+Parameters: the fields of `padai.tools.rerun_log.RerunSink` (`mode` spawn|save|connect, `path`,
 `connect_url`); a spawned viewer listens on 127.0.0.1 only.
 
 Everything is logged at its message's stamp on the `sim_time` timeline. Ground-truth agents
@@ -17,7 +17,7 @@ with a warning naming the topic and the field (`padai_ros.node.guarded`).
 import numpy as np
 from rclpy.node import Node
 
-from padai import rerun_log as rl
+from padai.tools import rerun_log as rl
 from padai_msgs import msg as pm
 from padai_ros import convert, qos, topics
 from padai_ros.node import declare_parameters, guarded, spin_node, StepInputs

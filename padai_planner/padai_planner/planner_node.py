@@ -21,22 +21,23 @@ from pathlib import Path as FilePath
 
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Path
-from padai_msgs import msg as pm
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
+from padai.decision.trajectory import Trajectory
 from padai.planners import make_planner
 from padai.planners.base import summarize
-from padai.planners.padai_planner import PadaiPlanner, shipped_policy
-from padai.predictor import GivenPredictor
-from padai.sim import EgoState, Observation
-from padai.trajectory import Trajectory
+from padai.planners.padai_planner import PadaiPlanner
+from padai.prediction.predictor import GivenPredictor
+from padai.shipped import models_dir, shipped_policy
+from padai.types import EgoState, Observation
+from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import (ego_state_from_msg, observed_agents_from_msg, path_msg,
                                predictions_from_msg, seconds, stamp, stop_trajectory,
                                trajectory_msg, visible_region_from_msg)
-from padai_ros.node import (StepInputs, declare_parameters, param, scenario_and_road, spin_node,
+from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_node, StepInputs,
                             subscribe_steps)
 
 
@@ -113,6 +114,9 @@ class PlannerNode(Node):
             if p.planner == 'padai':
                 sc, _ = scenario_and_road(scenario_name)
                 ckpt = FilePath(p.checkpoint) if p.checkpoint else shipped_policy(sc.name)
+                if ckpt is None:
+                    raise ValueError(f'no shipped policy for {sc.name} in {models_dir()}; set '
+                                     f'the checkpoint parameter')
                 predictor = self.given if self.given is not None else p.predictions
                 self.planners[scenario_name] = PadaiPlanner(str(ckpt), predictor, p.backend)
             else:

@@ -11,16 +11,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from padai_msgs import msg as pm
 from rclpy.node import Node
 
+from padai.decision.safety import SafetyConfig
 from padai.planners.padai_planner import make_predictor
-from padai.safety import SafetyConfig
-from padai.sim import Observation
+from padai.types import Observation
+from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import (ego_state_from_msg, observed_agents_from_msg, predictions_msg,
                                seconds, visible_region_from_msg)
-from padai_ros.node import (StepInputs, declare_parameters, param, scenario_and_road, spin_node,
+from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_node, StepInputs,
                             subscribe_steps)
 
 _SAFETY = SafetyConfig()

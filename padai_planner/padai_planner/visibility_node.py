@@ -3,23 +3,24 @@
 For each simulation step whose ego state, agents, dynamic occluders and episode status have all
 arrived (matched by stamp), casts the visible region against the buildings (latched static
 occluders) and the vehicles, and publishes it with the observed agents and their histories
-(`padai.perception.Perception`, the simulator's own code). The sensor's range and mounting come
-from the scenario named in the episode status. A new episode (status step 0) clears the memory.
+(`padai.perception.sensor.Perception`, the simulator's own code). The sensor's range and
+mounting come from the scenario named in the episode status. A new episode (status step 0)
+clears the memory.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from padai_msgs import msg as pm
 from rclpy.node import Node
 
-from padai.perception import Perception, PerceptionConfig, sensor_origin
+from padai.perception.sensor import Perception, PerceptionConfig, sensor_origin
+from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import (agents_from_msg, ego_state_from_msg, observed_agents_msg,
                                occluders_from_msg, seconds, visible_region_msg)
-from padai_ros.node import (StepInputs, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node, subscribe_steps)
+from padai_ros.node import (declare_parameters, guarded, param, scenario_and_road, spin_node,
+                            StepInputs, subscribe_steps)
 
 _DEFAULT = PerceptionConfig()
 

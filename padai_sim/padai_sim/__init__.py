@@ -1,5 +1,5 @@
 """
-ROS 2 shell around the Pad-AI traffic simulator (padai.sim).
+ROS 2 shell around the Pad-AI traffic simulator (padai.sim.simulator).
 
 The sim node will live here: it steps the core simulator, publishes /clock, the lane map
 (transient local), occluders, ground-truth agents, the ego state and the episode status, takes

@@ -22,18 +22,18 @@ import time
 from dataclasses import dataclass
 
 from nav_msgs.msg import Path
-from padai_msgs import msg as pm
-from padai_msgs.srv import ResetEpisode
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from padai.sim import Outcome, Simulator
-from padai.trajectory import Trajectory
+from padai.decision.trajectory import Trajectory
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai_msgs import msg as pm
+from padai_msgs.srv import ResetEpisode
 from padai_ros import qos, topics
-from padai_ros.convert import (OUTCOME_CODES, agents_msg, ego_state_msg, lane_map_msg,
-                               nanoseconds, occluders_msg, stamp, trajectory_from_msg,
-                               trajectory_from_path)
+from padai_ros.convert import (agents_msg, ego_state_msg, lane_map_msg, nanoseconds, occluders_msg,
+                               OUTCOME_CODES, stamp, trajectory_from_msg, trajectory_from_path)
 from padai_ros.node import declare_parameters, guarded, param, scenario_and_road, spin_node
 
 

@@ -5,9 +5,12 @@ Every error is one line: `<file>: <key.path>: expected <what>, got <value>`.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
+import typing
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
 
 import yaml
 
@@ -147,3 +150,44 @@ def read_each(readers: list[Reader], fn: Callable[[Reader], Any]) -> tuple:
         out.append(fn(r))
         r.done()
     return tuple(out)
+
+
+# -- dataclasses <-> plain data (checkpoints, results) ------------------------------------------
+def to_plain(value: Any) -> Any:
+    """Dataclasses, tuples, paths and enums -> dicts, lists, strings, so that the weights-only
+    unpickler takes them; other unknown objects become their repr."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, enum.Enum):
+        return value.name.lower()
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return repr(value)
+
+
+T = TypeVar('T')
+
+
+def from_plain(cls: type[T], data: dict) -> T:
+    """The inverse of `to_plain` for a dataclass: nested dataclass fields are rebuilt and lists
+    become tuples where the field is a tuple; unknown keys raise ValueError."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f'{cls.__name__}: unknown fields {unknown}')
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            value = from_plain(hint, value)
+        elif isinstance(value, list) and typing.get_origin(hint) is tuple:
+            value = tuple(value)
+        kwargs[name] = value
+    return cls(**kwargs)

@@ -16,14 +16,14 @@ from typing import Optional
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
-from rosbags.interfaces import (
-    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.typesys.store import Typestore
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from padai_ros import qos, topics
-from padai_ros.bag_io import (
-    BagError, BagMessage, BagWriter, build_typestore, messages, open_bag, register_package)
+from padai_ros.bag_io import (BagError, BagMessage, BagWriter, build_typestore, messages, open_bag,
+                              register_package)
 from padai_ros.node import param
 
 DISCOVERY_PERIOD_S = 0.25  # how often the recorder looks for new topics in the graph [s]

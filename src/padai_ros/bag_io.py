@@ -29,7 +29,7 @@ from typing import NamedTuple
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.typesys import get_types_from_msg, Stores, get_typestore
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 

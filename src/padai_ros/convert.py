@@ -21,13 +21,13 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
-from padai_msgs import msg as pm
 
-from padai.perception import ObservedAgent, WorldAgents
-from padai.predictor import Prediction
-from padai.road import RoadMap
-from padai.sim import EgoState, Outcome
-from padai.trajectory import Trajectory
+from padai.decision.trajectory import Trajectory
+from padai.perception.sensor import WorldAgents
+from padai.prediction.predictor import Prediction
+from padai.types import EgoState, ObservedAgent, Outcome
+from padai.world.road import RoadMap
+from padai_msgs import msg as pm
 
 CLASS_CODES = {'car': pm.AgentState.CAR, 'truck': pm.AgentState.TRUCK}
 CLASS_NAMES = {code: name for name, code in CLASS_CODES.items()}

@@ -15,9 +15,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from padai_msgs import msg as pm
 from rclpy.node import Node
 
+from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import nanoseconds
 

@@ -27,9 +27,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
-from padai.road import RoadMap
-from padai.scenario import Scenario, load_scenario
-from padai.sim import build_road
+from padai.world.road import build_road, RoadMap
+from padai.world.scenario import load_scenario, Scenario
 from padai_ros.convert import BadMessage, nanoseconds
 
 T = TypeVar('T')

@@ -25,11 +25,11 @@ parameters in a params file of its own (`/**: ros__parameters:`), so types survi
 The stack is ready when every enabled node is in the graph, the reset service is available,
 and each of `connected_topics` has a publisher and a subscriber (for the topics the
 orchestrator itself subscribes to, its own subscription must be matched to a publisher).
-Then each episode of `padai.evaluate.episode_jobs` is run: ResetEpisode, then the
+Then each episode of `padai.evaluation.evaluate.episode_jobs` is run: ResetEpisode, then the
 EpisodeStatus stream until a terminal outcome; its steps, duration and refused steps come
 from the statuses, its mean speed from the EgoState speeds, its plan times from the
 Decision.compute_time_s of the steps before the terminal one. The results are those of
-`padai eval` (`padai.evaluate.assemble_results`, schema version 1, one worker).
+`padai eval` (`padai.evaluation.evaluate.assemble_results`, schema version 1, one worker).
 """
 
 from __future__ import annotations
@@ -49,10 +49,11 @@ from typing import Any, Callable
 
 import yaml
 
-from padai.config import ConfigError, Reader, load_yaml
+from padai.config import ConfigError, load_yaml, Reader
+from padai.shipped import models_dir, shipped_policy
 from padai_ros import topics
-from padai_ros.supervise import (DomainLock, Interrupted, NodeCrashed, ProcessSpec,
-                                 SignalFlag, Supervisor)
+from padai_ros.supervise import (DomainLock, Interrupted, NodeCrashed, ProcessSpec, SignalFlag,
+                                 Supervisor)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_STACK = REPO_ROOT / 'padai_bringup' / 'config' / 'stack.yaml'
@@ -355,7 +356,8 @@ class EpisodeRunner:
 
     def run_episode(self, scenario: str, index: int, mode: str,
                     seed: int) -> tuple[dict, list[float]]:
-        """One episode: its `runs` entry (as padai.evaluate.run_one) and its plan times [s]."""
+        """One episode: its `runs` entry (as padai.evaluation.evaluate.run_one) and its plan
+        times [s]."""
         for store in (self.statuses, self.egos, self.decisions):
             store.clear()
         label = f'episode {index} ({mode}, seed {seed})'
@@ -404,7 +406,7 @@ def _say(line: str) -> None:
 
 def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[list[float]],
              wall_s: float) -> dict:
-    from padai.evaluate import EvalConfig, assemble_results
+    from padai.evaluation.evaluate import assemble_results, EvalConfig
 
     config = EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes, args.seed)
     return assemble_results(scenario, config, runs, times, 1, wall_s)
@@ -415,8 +417,8 @@ def _plan(args: argparse.Namespace):
 
     Returns the stack, the scenario, the episode jobs, the variables and the enabled nodes.
     """
-    from padai.evaluate import episode_jobs
-    from padai.scenario import load_scenario
+    from padai.evaluation.evaluate import episode_jobs
+    from padai.world.scenario import load_scenario
 
     _check_rerun(args.rerun)
     if args.episodes < 1:
@@ -429,8 +431,11 @@ def _plan(args: argparse.Namespace):
         raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
                           f'{", ".join(scenario.mode_names)})')
     if args.planner == 'padai' and args.checkpoint is None:  # say which policy runs
-        from padai.planners.padai_planner import shipped_policy
-        args.checkpoint = str(shipped_policy(scenario.name))
+        policy = shipped_policy(scenario.name)
+        if policy is None:
+            raise ConfigError(f'no shipped policy for {scenario.name} in {models_dir()}; give '
+                              f'--checkpoint PATH')
+        args.checkpoint = str(policy)
     modes = scenario.mode_names if args.mode is None else (args.mode,)
     jobs = episode_jobs(modes, args.episodes, args.seed)
     variables = variables_of(args)
@@ -439,7 +444,7 @@ def _plan(args: argparse.Namespace):
 
 def up(args: argparse.Namespace) -> int:
     """`padai stack up`: the whole run; the exit status (0, 1 on failure, 128 + signal)."""
-    from padai.evaluate import format_summary, write_results
+    from padai.evaluation.evaluate import format_summary, write_results
 
     stack, scenario, jobs, variables, nodes = _plan(args)
     lock = (DomainLock(args.domain_id, None) if args.domain_id is not None

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import torch
 
-from padai.checkpoint import from_plain, load_checkpoint, policy_from_checkpoint, to_plain
-from padai.env import EnvConfig, PadaiEnv
-from padai.model import PolicyConfig
-from padai.ppo import obs_to_torch, PPOConfig, stack_obs, train
+from padai.config import from_plain, to_plain
+from padai.decision.policy_io import EnvConfig
+from padai.learning.env import PadaiEnv
+from padai.learning.ppo import PPOConfig, stack_obs, train
+from padai.model import obs_to_torch, PolicyConfig
+from padai.model.checkpoint import load_checkpoint, policy_from_checkpoint
 
 
 def briefly_trained(out_dir: Path, scenario: str = 't_intersection', t_exec_s: float = 0.5,
@@ -77,7 +79,7 @@ TINY_RUN = ('--total-steps', '32', '--num-envs', '1', '--num-steps', '32', '--sy
 def train_cli(*argv: str) -> int:
     """`padai train ARGV` through the CLI, restoring torch's thread count afterwards (the
     command sets it for the learner)."""
-    from padai.cli import main
+    from padai.tools.cli import main
 
     threads = torch.get_num_threads()
     try:

@@ -1,5 +1,5 @@
-"""Toy gymnasium environments with the observation layout of `padai.env.PadaiEnv`, for the PPO
-tests (and SPS measurements) without the simulator.
+"""Toy gymnasium environments with the observation layout of `padai.learning.env.PadaiEnv`,
+for the PPO tests (and SPS measurements) without the simulator.
 
 - `ChainEnv`: a deterministic chain (reward 1 a step, terminates after `length` steps,
   truncated by a time limit), whose discounted returns are known in closed form.

@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from padai.cli import main
+from padai.tools.cli import main
 
 
 def test_scenarios_lists_modes(capsys):
@@ -18,7 +18,7 @@ def test_bad_arguments_exit_2_with_a_message(capsys):
     assert main(['simulate', '--scenario', 'motorway']) == 2
     assert 'unknown scenario' in capsys.readouterr().err
     assert main(['simulate', '--scenario', 'overtake', '--planner', 'magic']) == 2
-    proc = subprocess.run([sys.executable, '-m', 'padai.cli', 'render', '--seed', 'x'],
+    proc = subprocess.run([sys.executable, '-m', 'padai.tools.cli', 'render', '--seed', 'x'],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and 'usage' in proc.stderr
 
@@ -33,7 +33,8 @@ def test_simulate_and_render(tmp_path, capsys):
 
 
 def test_core_imports_no_ros_or_rerun():
-    code = ('import sys, padai.cli, padai.sim, padai.render, padai.demo, padai.rollout;'
+    code = ('import sys, padai.tools.cli, padai.sim.simulator, padai.tools.render, '
+            'padai.tools.demo, padai.evaluation.rollout;'
             'bad = [m for m in sys.modules if m.split(".")[0] in '
             '("rclpy", "rerun", "padai_msgs", "matplotlib")];'
             'print(bad); sys.exit(1 if bad else 0)')

@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from padai.planners import PLANNERS, ConstantSpeedPlanner
+from padai.decision.trajectory import check_trajectory
+from padai.evaluation.rollout import run_episode
+from padai.planners import ConstantSpeedPlanner, PLANNERS
 from padai.planners.emp import EmPlanner
 from padai.planners.emp_qp import box_qp, dense_qp
-from padai.rollout import run_episode
-from padai.scenario import load_scenario
-from padai.sim import ObservedAgent, Outcome, Simulator
-from padai.trajectory import check_trajectory
+from padai.sim.simulator import Simulator
+from padai.types import ObservedAgent, Outcome
+from padai.world.scenario import load_scenario
 
 SCENARIOS = ('overtake', 't_intersection', 'crossroad')
 

@@ -10,14 +10,16 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from padai.env import REWARD_TERMS, EnvConfig, PadaiEnv, RewardConfig
-from padai.observation import ObservationConfig
-from padai.predictor import ConstantVelocityPredictor
-from padai.safety import SafetyMechanism, execute
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
-from padai.smp import frenet_state, generate
-from padai.traffic import ARRIVAL_FOCUS_HALF_WIDTH_S, focused_offset
+from padai.decision.policy_io import EnvConfig, REWARD_TERMS, RewardConfig
+from padai.decision.primitives import frenet_state, generate
+from padai.decision.safety import SafetyMechanism
+from padai.learning.env import execute, PadaiEnv
+from padai.perception.vectors import ObservationConfig
+from padai.prediction.predictor import ConstantVelocityPredictor
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
+from padai.world.traffic import ARRIVAL_FOCUS_HALF_WIDTH_S, focused_offset
 
 
 def speed_action(env, v_mps, d_m=0.0):

@@ -9,14 +9,14 @@ from collections import Counter
 
 import pytest
 
-from padai.cli import main
 from padai.config import ConfigError
-from padai.evaluate import (EvalConfig, Progress, episode_jobs, evaluate, load_results, metrics,
-                            write_results)
-from padai.planners import PLANNERS, ConstantSpeedPlanner, make_planner
-from padai.rollout import mean_speed, run_episode
-from padai.scenario import load_scenario
-from padai.sim import Simulator
+from padai.evaluation.evaluate import (episode_jobs, EvalConfig, evaluate, load_results, metrics,
+                                       Progress, write_results)
+from padai.evaluation.rollout import mean_speed, run_episode
+from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS
+from padai.sim.simulator import Simulator
+from padai.tools.cli import main
+from padai.world.scenario import load_scenario
 
 TOP_KEYS = {'schema_version': int, 'scenario': str, 'scenario_file': str, 'planner': str,
             'episodes': int, 'seed': int, 'modes': list, 'success_rate': float,
@@ -218,6 +218,6 @@ def test_progress_bar_only_on_a_terminal():
 
 
 def test_eval_and_report_import_no_matplotlib():
-    code = ('import sys, padai.evaluate, padai.report;'
+    code = ('import sys, padai.evaluation.evaluate, padai.tools.report;'
             'sys.exit(1 if "matplotlib" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0

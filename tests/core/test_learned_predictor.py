@@ -10,19 +10,21 @@ import numpy as np
 import pytest
 import torch
 
-from padai.learned_predictor import LearnedPredictor, load_predictor, PredictorModelConfig
+from padai.decision.primitives import frenet_state, generate
+from padai.decision.safety import SafetyMechanism
+from padai.evaluation.rollout import run_episode
+from padai.learning.env import execute
+from padai.learning.prediction_data import (collect_split, CollectionConfig, episode_samples,
+                                            RecordingPlanner)
+from padai.learning.predictor_training import (constant_velocity, displacement_metrics,
+                                               predict_split, train, TrainConfig)
 from padai.planners import make_planner
-from padai.prediction_data import (CollectionConfig, collect_split, episode_samples,
-                                   from_agent_frame, PredictionDataConfig, RecordingPlanner,
-                                   rows_to_agent_frame, rows_to_world, to_agent_frame)
-from padai.predictor import ConstantVelocityPredictor, Prediction
-from padai.predictor_training import (constant_velocity, displacement_metrics, predict_split,
-                                      train, TrainConfig)
-from padai.rollout import run_episode
-from padai.safety import execute, SafetyMechanism
-from padai.scenario import load_scenario
-from padai.sim import Simulator
-from padai.smp import frenet_state, generate
+from padai.prediction.features import (from_agent_frame, PredictionDataConfig, rows_to_agent_frame,
+                                       rows_to_world, to_agent_frame)
+from padai.prediction.learned import LearnedPredictor, load_predictor, PredictorModelConfig
+from padai.prediction.predictor import ConstantVelocityPredictor, Prediction
+from padai.sim.simulator import Simulator
+from padai.world.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = PredictorModelConfig(width=32, head_hidden=64, max_lanes=8)
@@ -50,7 +52,7 @@ def split():
 
 @pytest.fixture(scope='module')
 def checkpoint(split, tmp_path_factory):
-    from padai.learned_predictor import save_predictor
+    from padai.prediction.learned import save_predictor
 
     model, _ = train(split, TINY, TrainConfig(epochs=1, max_samples=512, seed=0),
                      log=lambda _: None)
@@ -239,7 +241,7 @@ def test_shipped_checkpoint_beats_constant_velocity():
 
 
 def test_command_line_collects_and_trains(tmp_path, capsys):
-    from padai.cli import main
+    from padai.tools.cli import main
 
     data, out = tmp_path / 'data', tmp_path / 'p.pt'
     assert main(['collect-prediction-data', '--out', str(data), '--train-seeds', '0',

@@ -4,8 +4,8 @@ gradients, the grid ablation and observation normalisation."""
 import pytest
 import torch
 
-from padai.model import (ActorCritic, build_actor_critic, GridEncoder, ObsNormalizer,
-                         PolicyConfig, VectorNetEncoder)
+from padai.model import (ActorCritic, build_actor_critic, GridEncoder, ObsNormalizer, PolicyConfig,
+                         VectorNetEncoder)
 from padai.model.layers import masked_max_pool
 
 P, V, F, E, B = 7, 5, 9, 6, 4

@@ -7,14 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from padai.observation import (ObservationConfig, PolylineType, lane_key_points, observe,
-                               to_ego_frame)
-from padai.observation_grid import cell_of
-from padai.road import Lane, Polyline, RoadMap
-from padai.safety import execute
-from padai.scenario import load_scenario
-from padai.sim import Observation, Outcome, SimConfig, Simulator
-from padai.smp import frenet_state, generate
+from padai.decision.primitives import frenet_state, generate
+from padai.learning.env import execute
+from padai.perception.grid import cell_of
+from padai.perception.observe import observe
+from padai.perception.sensor import PerceptionConfig
+from padai.perception.vectors import lane_key_points, ObservationConfig, PolylineType, to_ego_frame
+from padai.sim.simulator import Simulator
+from padai.types import Observation, Outcome
+from padai.world.road import Lane, Polyline, RoadMap
+from padai.world.scenario import load_scenario
 
 CFG = ObservationConfig()
 
@@ -159,7 +161,7 @@ def test_masks_match_the_counts_and_padding_is_zero(cfg):
         assert len(tracks) == min(len(obs.agents), cfg.max_agents)
         for t in tracks:
             assert 1 <= len(t) <= cfg.history_steps
-            oldest = max(cfg.history_steps * obs.scenario.dt_s, SimConfig().memory_s)
+            oldest = max(cfg.history_steps * obs.scenario.dt_s, PerceptionConfig().memory_s)
             assert (t[:, 7] <= 1e-6).all() and (t[:, 7] >= -oldest - 1e-6).all()
         # Lanes: every pair of consecutive key points in sensor range is one vector.
         n_pairs = 0

@@ -9,17 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
-from padai.cli import main
-from padai.evaluate import EvalConfig, episode_jobs, evaluate
-from padai.planners import make_planner, PadaiPlanner, PLANNERS
-from padai import policy_export
-from padai.policy_export import file_sha256, SHA_KEY
-from padai.predictor import ConstantVelocityPredictor
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
-from padai.smp import EndConditions
 from policy_checkpoints import briefly_trained, env_episode, reference_env
+
+from padai.decision.primitives import EndConditions
+from padai.evaluation.evaluate import episode_jobs, EvalConfig, evaluate
+from padai.model import export as policy_export
+from padai.model.export import file_sha256, SHA_KEY
+from padai.planners import make_planner, PadaiPlanner, PLANNERS
+from padai.prediction.predictor import ConstantVelocityPredictor
+from padai.sim.simulator import Simulator
+from padai.tools.cli import main
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
 
 SCENARIO = 't_intersection'
 

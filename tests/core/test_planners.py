@@ -3,19 +3,20 @@
 import numpy as np
 import pytest
 
-from padai.planners import PLANNERS, make_planner
-from padai.rollout import run_episode
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
+from padai.evaluation.rollout import run_episode
+from padai.planners import make_planner, PLANNERS
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
 
 
 @pytest.fixture(scope='module')
 def checkpoint(tmp_path_factory):
     """Weights for the planners that need them: a freshly initialised policy, with its ONNX
     graph next to it."""
-    from padai.checkpoint import initial_checkpoint
-    from padai.env import EnvConfig
-    from padai.policy_export import export_onnx
+    from padai.decision.policy_io import EnvConfig
+    from padai.model.checkpoint import initial_checkpoint
+    from padai.model.export import export_onnx
 
     path = initial_checkpoint(tmp_path_factory.mktemp('policy') / 'policy.pt', EnvConfig())
     export_onnx(path, path.with_suffix('.onnx'))

@@ -5,13 +5,13 @@ normalisation."""
 import numpy as np
 import pytest
 import torch
-
-from padai.checkpoint import load_checkpoint
-from padai.cli import main
-from padai.env import EnvConfig, PadaiEnv
-from padai.policy_export import (export_onnx, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY,
-                                 TorchPolicy)
 from policy_checkpoints import briefly_trained
+
+from padai.decision.policy_io import EnvConfig
+from padai.learning.env import PadaiEnv
+from padai.model.checkpoint import load_checkpoint
+from padai.model.export import export_onnx, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY, TorchPolicy
+from padai.tools.cli import main
 
 TOLERANCE = 1e-5
 

@@ -6,13 +6,13 @@ from functools import partial
 import numpy as np
 import pytest
 import torch
-
-from padai.checkpoint import load_checkpoint, policy_from_checkpoint
-from padai.model import ActOutput, ObsNormalizer, PolicyConfig
-from padai.ppo import (collect_rollout, compute_gae, make_vector_env, obs_to_torch, PPOConfig,
-                       RolloutBuffer, train)
-from padai.train_log import EpisodeStats, read_scalars
 from rl_toys import ChainEnv, make_fake_drive
+
+from padai.learning.ppo import (collect_rollout, compute_gae, make_vector_env, PPOConfig,
+                                RolloutBuffer, train)
+from padai.learning.train_log import EpisodeStats, read_scalars
+from padai.model import ActOutput, obs_to_torch, ObsNormalizer, PolicyConfig
+from padai.model.checkpoint import load_checkpoint, policy_from_checkpoint
 
 GAMMA = 0.9
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from padai import rerun_log as rl
 from padai.planners import make_planner
-from padai.scenario import load_scenario
-from padai.sim import Simulator
+from padai.sim.simulator import Simulator
+from padai.tools import rerun_log as rl
+from padai.world.scenario import load_scenario
 
 # Scenario, mode with hidden agents, seed, planner, and how long to log [s].
 EPISODES = [('overtake', 'late', 1, 'emp', 2.5),
@@ -119,8 +119,8 @@ def test_sink_rejects_a_bad_mode_naming_the_field():
 
 
 def test_padai_imports_without_rerun():
-    code = ('import sys; sys.modules["rerun"] = None; import padai, padai.rerun_log, '
-            'padai.rollout; assert "rerun_bindings" not in sys.modules')
+    code = ('import sys; sys.modules["rerun"] = None; import padai, padai.tools.rerun_log, '
+            'padai.evaluation.rollout; assert "rerun_bindings" not in sys.modules')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           cwd=Path(__file__).parent)
     assert done.returncode == 0, done.stderr

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from padai.road import Polyline, fillet
+from padai.world.road import fillet, Polyline
 
 
 def arc_points(radius=20.0, n=200):

@@ -11,10 +11,10 @@ import warnings
 import numpy as np
 import pytest
 
-from padai.rss import (
-    Body, LOOSE, NOMINAL, RssParams, RssVerdict, check_crossing, check_pair,
-    proper_response_accel, rss_preset, safe_distance_opposite_direction,
-    safe_distance_same_direction, safe_lateral_distance, time_to_reach_s)
+from padai.decision.rss import (Body, check_crossing, check_pair, LOOSE, NOMINAL,
+                                proper_response_accel, rss_preset, RssParams, RssVerdict,
+                                safe_distance_opposite_direction, safe_distance_same_direction,
+                                safe_lateral_distance, time_to_reach_s)
 
 SPEEDS = np.arange(0.0, 20.5, 1.0)  # m/s
 LAT_SPEEDS = np.arange(-2.0, 2.01, 0.25)  # m/s, positive to the left

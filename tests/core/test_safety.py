@@ -3,11 +3,13 @@
 import numpy as np
 import pytest
 
-from padai.predictor import ConstantVelocityPredictor
-from padai.safety import SafetyMechanism, execute, proper_response
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
-from padai.smp import frenet_state, generate
+from padai.decision.primitives import frenet_state, generate
+from padai.decision.safety import proper_response, SafetyMechanism
+from padai.learning.env import execute
+from padai.prediction.predictor import ConstantVelocityPredictor
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
 
 
 def drive_at_constant_speed(name, mode, seed, mechanism, t_exec_s=1.0):

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from padai.config import ConfigError
-from padai.scenario import SCENARIO_DIR, list_scenarios, load_scenario
+from padai.world.scenario import list_scenarios, load_scenario, SCENARIO_DIR
 
 
 def test_the_three_paper_scenarios_are_shipped():

@@ -5,12 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+from padai.decision.trajectory import Trajectory
+from padai.evaluation.rollout import run_episode
 from padai.planners import ConstantSpeedPlanner
-from padai.rollout import run_episode
-from padai.scenario import IdmSpec, load_scenario
-from padai.sim import Outcome, Simulator
-from padai.traffic import idm_accel
-from padai.trajectory import Trajectory
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import IdmSpec, load_scenario
+from padai.world.traffic import idm_accel
 
 
 def records_equal(a, b):

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from padai.polynomial import evaluate, quintic
-from padai.road import Polyline
-from padai.scenario import VehicleLimits, load_scenario
-from padai.sim import Simulator
-from padai.smp import EndConditions, FrenetState, frenet_state, generate, quartic
+from padai.decision.polynomial import evaluate, quintic
+from padai.decision.primitives import EndConditions, frenet_state, FrenetState, generate, quartic
+from padai.sim.simulator import Simulator
+from padai.world.road import Polyline
+from padai.world.scenario import load_scenario, VehicleLimits
 
 LIMITS = VehicleLimits(accel_max_mps2=3.5, brake_max_mps2=8.0, curvature_max_1pm=0.2,
                        fallback_decel_mps2=4.0)

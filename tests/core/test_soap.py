@@ -7,17 +7,18 @@ import numpy as np
 import pytest
 import shapely
 
-from padai.planners.soap_checks import (Car, Conflict, Ego, GameParams, Hidden, Overtake,
-                                        crossing_ok, leader_ok, shadow_stop_ok, shield_ok,
+from padai.evaluation.rollout import run_episode
+from padai.planners.soap import SoapParams, SoapPlanner
+from padai.planners.soap_checks import (Car, Conflict, crossing_ok, Ego, GameParams, Hidden,
+                                        leader_ok, Overtake, shadow_stop_ok, shield_ok,
                                         shield_time_s)
 from padai.planners.soap_dynamics import Dynamics, reach_m
-from padai.planners.soap_shadows import (CROSSING, FORWARD, ONCOMING, Shadow, ShadowParams,
-                                         ShadowState, build_tracks, grow, hidden_points, rescan,
+from padai.planners.soap_shadows import (build_tracks, CROSSING, FORWARD, grow, hidden_points,
+                                         ONCOMING, rescan, Shadow, ShadowParams, ShadowState,
                                          speed_bound_mps, step_shadows)
-from padai.planners.soap import SoapParams, SoapPlanner
-from padai.rollout import run_episode
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
 
 HIDDEN = Dynamics(v_max_mps=15.0, a_acc_mps2=4.0, a_dec_mps2=8.0)
 P = ShadowParams()

@@ -3,15 +3,16 @@
 import numpy as np
 import pytest
 
-from padai.planners import PLANNERS, make_planner, soap_batch
-from padai.planners.soap import SoapPlanner, _Node
-from padai.planners.soap_checks import Car, Ego, GameParams, Overtake, leader_ok, shield_ok
-from padai.planners.soap_dynamics import Dynamics, brake_travel_m, reach_m, stop_distance_m
+from padai.evaluation.rollout import run_episode
+from padai.planners import make_planner, PLANNERS, soap_batch
+from padai.planners.soap import _Node, SoapPlanner
+from padai.planners.soap_checks import Car, Ego, GameParams, leader_ok, Overtake, shield_ok
+from padai.planners.soap_dynamics import brake_travel_m, Dynamics, reach_m, stop_distance_m
 from padai.planners.soap_fast import SoapFastPlanner
 from padai.planners.soap_game import is_safe, snapshot, track_agents
-from padai.rollout import run_episode
-from padai.scenario import load_scenario
-from padai.sim import Outcome, Simulator
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
 
 HIDDEN = Dynamics(15.0, 4.0, 8.0)
 EGO = Ego(5.0, 2.0, Dynamics(15.0, 3.5, 8.0))

@@ -1,4 +1,4 @@
-"""The scripted overtake teacher and behaviour cloning (`padai.teacher`), and `padai train
+"""The scripted overtake teacher and behaviour cloning (`padai.learning.teacher`), and `padai train
 --teacher`: the teacher probes and passes, waits for an oncoming car it sees, and cloning moves
 the actor towards its actions, the same way for the same seed."""
 
@@ -9,12 +9,12 @@ from functools import partial
 
 import numpy as np
 import torch
-
-from padai.env import EnvConfig, PadaiEnv
-from padai.model import build_actor_critic, PolicyConfig
-from padai.ppo import obs_to_torch
-from padai.teacher import behaviour_clone, collect, OvertakeTeacher, PretrainConfig
 from policy_checkpoints import TINY_RUN, train_cli
+
+from padai.decision.policy_io import EnvConfig
+from padai.learning.env import PadaiEnv
+from padai.learning.teacher import behaviour_clone, collect, OvertakeTeacher, PretrainConfig
+from padai.model import build_actor_critic, obs_to_torch, PolicyConfig
 
 OVERTAKE = EnvConfig(scenario='overtake')
 

@@ -5,14 +5,16 @@ import argparse
 import subprocess
 import sys
 
-
-from padai.checkpoint import from_plain, load_checkpoint, policy_from_checkpoint
-from padai.cli import main
-from padai.env import EnvConfig, PadaiEnv
-from padai.model import GridEncoder, VectorNetEncoder
-from padai.ppo import obs_to_torch, stack_obs
-from padai.train import add_arguments, env_config, ppo_config
 from policy_checkpoints import TINY_RUN, train_cli
+
+from padai.config import from_plain
+from padai.decision.policy_io import EnvConfig
+from padai.learning.env import PadaiEnv
+from padai.learning.ppo import stack_obs
+from padai.learning.train import add_arguments, env_config, ppo_config
+from padai.model import GridEncoder, obs_to_torch, VectorNetEncoder
+from padai.model.checkpoint import load_checkpoint, policy_from_checkpoint
+from padai.tools.cli import main
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -37,7 +39,7 @@ def test_ablation_switches_reach_the_env_config():
 
 
 def test_t_exec_is_one_of_the_paper_values(capsys):
-    proc = subprocess.run([sys.executable, '-m', 'padai.train', '--scenario', 'overtake',
+    proc = subprocess.run([sys.executable, '-m', 'padai.learning.train', '--scenario', 'overtake',
                            '--total-steps', '10', '--out', 'x', '--t-exec', '0.3'],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and 'invalid choice' in proc.stderr

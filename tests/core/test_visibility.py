@@ -2,12 +2,13 @@
 
 import numpy as np
 import shapely
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from padai.geometry import box_corners
-from padai.sim import Simulator
-from padai.scenario import load_scenario
-from padai.visibility import observed_mask, occluder_edges, visible_region
+from padai.perception.visibility import observed_mask, occluder_edges, visible_region
+from padai.sim.simulator import Simulator
+from padai.world.geometry import box_corners
+from padai.world.scenario import load_scenario
 
 
 @st.composite
@@ -102,7 +103,8 @@ def test_hidden_agents_never_reach_the_observation():
         ever_seen |= {int(i) for i, s in zip(rec.agent_ids, rec.observed) if s}
         assert {a.agent_id for a in obs.agents} <= ever_seen
         for a in obs.agents:
-            assert a.history[-1, 0] <= obs.t_s and a.time_since_seen_s <= sim.config.memory_s
+            assert a.history[-1, 0] <= obs.t_s
+            assert a.time_since_seen_s <= sim.perception.config.memory_s
         res = sim.step(planner.plan(obs))
         obs = res.observation
         if res.outcome.name != 'RUNNING':
@@ -134,7 +136,7 @@ def test_region_matches_an_independent_shadow_construction(scene):
 
 
 def test_boxes_overlap_and_skipping_the_crossing_search_when_nothing_overlaps():
-    from padai.visibility import boxes_overlap
+    from padai.perception.visibility import boxes_overlap
     lo = np.array([[0.0, 0.0], [2.0, 2.0], [10.0, 0.0]])
     hi = np.array([[1.0, 1.0], [3.0, 3.0], [11.0, 1.0]])
     assert not boxes_overlap(lo, hi)

@@ -14,11 +14,13 @@ def ros_interfaces():
     workspace is broken, which must not pass as a green run.
     """
     try:
+        from rclpy import serialization
+
         from padai_msgs import msg, srv
+
         # Run from the repo root, the padai_msgs source folder imports as an empty namespace
         # package; only the generated package has the message classes.
         from padai_msgs.msg import AgentState  # noqa: F401
-        from rclpy import serialization
     except ImportError as error:
         pytest.fail(
             f'cannot import the ROS 2 workspace ({error}). Build it with `make setup` and run '

@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import pytest
 from ament_index_python.packages import get_package_share_directory
 from mcap.reader import make_reader
-import pytest
 from ruamel.yaml import YAML
 
 pytestmark = [
@@ -30,8 +30,8 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 @pytest.fixture(scope='module')
 def ros(ros_interfaces):
     """Initialise rclpy for the module; return the bag module, message classes and typestore."""
-    from builtin_interfaces.msg import Time
     import rclpy
+    from builtin_interfaces.msg import Time
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
@@ -398,6 +398,7 @@ def record_live_run(ros, bag_path, planner, scenario, mode, seed):
     """
     import rclpy
     from harness import NodeStack
+
     from padai_ros import topics
 
     world, _ = world_topics()
@@ -437,6 +438,7 @@ def replay_open_loop(ros, bag_path, planner):
     import rclpy
     from harness import NodeStack
     from rclpy.serialization import deserialize_message
+
     from padai_ros import topics
 
     world, step_topics = world_topics()
@@ -488,8 +490,9 @@ def test_open_loop_replay_makes_the_live_decisions(ros, tmp_path, planner, scena
     no sim, fed the recorded world by a Replayer. Both decision streams, and the one in the
     bag, are equal field for field.
     """
-    from padai_msgs.msg import AgentArray, Decision
     from rclpy.serialization import deserialize_message
+
+    from padai_msgs.msg import AgentArray, Decision
     from padai_ros import topics
 
     bag_path = tmp_path / 'live'

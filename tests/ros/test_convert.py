@@ -11,11 +11,11 @@ pytestmark = pytest.mark.ros
 
 convert = pytest.importorskip('padai_ros.convert', reason='needs the ROS workspace')
 from nav_msgs.msg import Path  # noqa: E402
-from padai_msgs import msg as pm  # noqa: E402
 
 from padai.planners import make_planner  # noqa: E402
-from padai.scenario import load_scenario  # noqa: E402
-from padai.sim import Simulator  # noqa: E402
+from padai.sim.simulator import Simulator  # noqa: E402
+from padai.world.scenario import load_scenario  # noqa: E402
+from padai_msgs import msg as pm  # noqa: E402
 from padai_ros.convert import BadMessage  # noqa: E402
 
 
@@ -80,7 +80,7 @@ def test_trajectory_and_predictions_round_trip():
         np.testing.assert_array_equal(getattr(back, name), getattr(traj, name))
     np.testing.assert_allclose(back.t_s, traj.t_s, atol=1e-9)  # integer nanoseconds
 
-    from padai.predictor import ConstantVelocityPredictor
+    from padai.prediction.predictor import ConstantVelocityPredictor
     preds = ConstantVelocityPredictor().predict(obs.agents, obs.t_s, 1.0, 0.1)
     sizes = {a.agent_id: (a.length_m, a.width_m) for a in obs.agents}
     got = convert.predictions_from_msg(convert.predictions_msg(obs.t_s, preds), sizes)

@@ -13,16 +13,16 @@ pytestmark = pytest.mark.ros
 
 rclpy = pytest.importorskip('rclpy', reason='needs the ROS workspace')
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from nav_msgs.msg import Path  # noqa: E402
-from padai_msgs import msg as pm  # noqa: E402
-
-from padai.planners import make_planner  # noqa: E402
-from padai.rollout import run_episode  # noqa: E402
-from padai.scenario import load_scenario  # noqa: E402
-from padai.sim import Outcome, Simulator  # noqa: E402
-from padai_ros import convert, qos, topics  # noqa: E402
-
 from harness import NodeStack  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+
+from padai.evaluation.rollout import run_episode  # noqa: E402
+from padai.planners import make_planner  # noqa: E402
+from padai.sim.simulator import Simulator  # noqa: E402
+from padai.types import Outcome  # noqa: E402
+from padai.world.scenario import load_scenario  # noqa: E402
+from padai_msgs import msg as pm  # noqa: E402
+from padai_ros import convert, qos, topics  # noqa: E402
 
 REPO = FilePath(__file__).resolve().parents[2]
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import psutil
 import pytest
 
-from padai.cli import build_parser, main
 from padai.config import ConfigError
-from padai.evaluate import EvalConfig, evaluate, load_results
+from padai.evaluation.evaluate import EvalConfig, evaluate, load_results
+from padai.tools.cli import build_parser, main
 from padai_ros.stack import DEFAULT_STACK, enabled, load_stack, process_spec, variables_of
 from padai_ros.supervise import DomainLock
 
@@ -27,7 +27,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 # sim time 0.1 k [s]; step 1 is refused; the last step's outcome is success for an even seed,
 # collision for an odd one, and its EgoState comes after its status (topics keep no common
 # order). With `stall`, only step 0 is published. Each reset touches `<marker>`.
-FAKE_SIM = '''
+FAKE_SIM = """
 import sys
 from pathlib import Path
 
@@ -83,12 +83,12 @@ class FakeSim(Node):
 
 
 sys.exit(spin_node(FakeSim))
-'''
+"""
 
 # A stand-in for the planner: one Decision per EgoState, stamped alike, computed in
 # (step + 1) ms, so the terminal step's decision (which the in-process evaluation never
 # makes) is there to be left out.
-FAKE_PLANNER = '''
+FAKE_PLANNER = """
 import sys
 
 from rclpy.node import Node
@@ -112,11 +112,11 @@ class FakePlanner(Node):
 
 
 sys.exit(spin_node(FakePlanner))
-'''
+"""
 
 # A ROS node that ignores SIGINT and SIGTERM and starts a child of its own: only SIGKILL to
 # the process group ends both.
-STUBBORN = '''
+STUBBORN = """
 import signal, subprocess, sys
 
 import rclpy
@@ -128,14 +128,14 @@ signal.signal(signal.SIGTERM, signal.SIG_IGN)
 child = subprocess.Popen(['sleep', '60'])
 while True:
     rclpy.spin_once(node, timeout_sec=0.1)
-'''
+"""
 
-CRASHER = '''
+CRASHER = """
 import sys, time
 time.sleep(0.3)
 print('crasher: the dummy failed on purpose', file=sys.stderr)
 sys.exit(3)
-'''
+"""
 
 
 def write_stack(tmp_path, nodes, connected=('/padai/episode/status',), name='stack.yaml'):
@@ -157,7 +157,8 @@ def script(tmp_path, name, text):
 
 def stack_up(*args):
     """`padai stack up ARGS` as a process, with stderr captured."""
-    return subprocess.Popen([sys.executable, '-m', 'padai.cli', 'stack', 'up', *map(str, args)],
+    return subprocess.Popen([sys.executable, '-m', 'padai.tools.cli', 'stack', 'up',
+                             *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -284,7 +285,7 @@ def test_signal_stops_every_process_within_5_s(tmp_path, signum):
     ('nodes: [{name: "a-b", module: m}]', 'nodes[0].name: expected a ROS node name'),
     ('nodes: [{name: a, module: m, restart: sometimes}]', 'nodes[0].restart: expected one of'),
     ('nodes: [{name: a, module: m, parameters: {seed: "${sed}"}}]',
-     "nodes[0].parameters.seed: expected variables among scenario"),
+     'nodes[0].parameters.seed: expected variables among scenario'),
     ('nodes: [{name: a, module: m, parameters: {x: {y: 1}}}]',
      'nodes[0].parameters.x: expected a scalar or a list of scalars'),
     ('nodes: [{name: a, module: m, enabled_if: viewer}]', 'nodes[0].enabled_if: expected one'),
@@ -326,7 +327,7 @@ def test_shipped_stack_file(tmp_path):
 
 
 def test_other_commands_do_not_import_rclpy():
-    code = ('import sys; from padai.cli import build_parser; build_parser(); '
+    code = ('import sys; from padai.tools.cli import build_parser; build_parser(); '
             "assert 'rclpy' not in sys.modules")
     subprocess.run([sys.executable, '-c', code], check=True, env=dict(os.environ))
 
@@ -356,9 +357,9 @@ def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):
 def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
     """The real nodes in lockstep drive the episodes padai eval drives (two back to back, the
     Pad-AI planner), while the viz node writes an .rrd and the record node a bag."""
-    from padai.rerun_log import read_rrd
-    from padai_ros.bag_io import read_messages
+    from padai.tools.rerun_log import read_rrd
     from padai_ros import topics
+    from padai_ros.bag_io import read_messages
 
     out, rrd, bag = tmp_path / 'stack.json', tmp_path / 'run.rrd', tmp_path / 'bag'
     args = ['--scenario', 't_intersection', '--planner', 'padai', '--seed', 1001,

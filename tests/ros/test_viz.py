@@ -69,14 +69,13 @@ def step_messages(sim, obs, planner, predictor):
 
 
 def test_viz_node_logs_the_stack_and_drops_a_malformed_message(viz, capfd):
+    from padai.planners import make_planner
+    from padai.prediction.predictor import ConstantVelocityPredictor
+    from padai.sim.simulator import Simulator
+    from padai.tools import rerun_log as rl
+    from padai.world.scenario import load_scenario
     from padai_msgs import msg as pm
     from padai_ros import convert, qos, topics
-
-    from padai import rerun_log as rl
-    from padai.planners import make_planner
-    from padai.predictor import ConstantVelocityPredictor
-    from padai.scenario import load_scenario
-    from padai.sim import Simulator
 
     node, feeder, executor, path = viz
     sim = Simulator(load_scenario(SCENARIO))
@@ -134,7 +133,7 @@ def test_every_param_file_key_is_a_sink_field():
 
     import yaml
 
-    from padai.rerun_log import RerunSink
+    from padai.tools.rerun_log import RerunSink
 
     path = Path(__file__).resolve().parents[2] / 'padai_bringup/config/viz_node.param.yaml'
     keys = set(yaml.safe_load(path.read_text())['/**']['ros__parameters'])

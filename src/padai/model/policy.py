@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping, NamedTuple, Sequence
 
+import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Normal
@@ -128,3 +129,13 @@ def build_actor_critic(obs_shapes: Mapping[str, Sequence[int]], action_dim: int,
     return ActorCritic(encoder, config.width, action_dim, config.head_hidden,
                        config.state_dependent_std, config.init_logstd, config.min_logstd,
                        config.max_logstd)
+
+
+def obs_to_torch(obs: Mapping[str, np.ndarray], device: str | torch.device = 'cpu'
+                 ) -> dict[str, torch.Tensor]:
+    """numpy observation (batched) -> tensors; floats as float32, masks and ints kept."""
+    out = {}
+    for key, value in obs.items():
+        t = torch.as_tensor(np.asarray(value), device=device)
+        out[key] = t.float() if t.is_floating_point() else t
+    return out

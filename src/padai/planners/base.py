@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from padai.scenario import Scenario
-from padai.sim import Observation
-from padai.trajectory import Trajectory
+from padai.decision.trajectory import Trajectory
+from padai.types import Observation
+from padai.world.scenario import Scenario
 
 
 class Planner(Protocol):

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from padai.decision.trajectory import Trajectory
 from padai.planners.lateral import LateralMove
-from padai.scenario import Scenario
-from padai.sim import Observation
-from padai.trajectory import Trajectory
+from padai.types import Observation
+from padai.world.scenario import Scenario
 
 
 @dataclass(frozen=True)

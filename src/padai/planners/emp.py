@@ -16,15 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.geometry import wrap_angle
-from padai.planners.emp_path import SlPath, plan_path
-from padai.planners.emp_speed import (braking_profile, corridor, integrate, speed_dp,
-                                      speed_qp, st_mask)
+from padai.decision.trajectory import check_trajectory, Trajectory
+from padai.planners.emp_path import plan_path, SlPath
+from padai.planners.emp_speed import (braking_profile, corridor, integrate, speed_dp, speed_qp,
+                                      st_mask)
 from padai.planners.emp_tracks import build_tracks
-from padai.predictor import ConstantVelocityPredictor, Predictor
-from padai.scenario import Scenario
-from padai.sim import Observation
-from padai.trajectory import Trajectory, check_trajectory
+from padai.prediction.predictor import ConstantVelocityPredictor, Predictor
+from padai.types import Observation
+from padai.world.geometry import wrap_angle
+from padai.world.scenario import Scenario
 
 
 @dataclass(frozen=True)

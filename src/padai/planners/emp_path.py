@@ -18,7 +18,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from padai.planners.emp_qp import box_qp
-from padai.planners.emp_tracks import Tracks, arrival_time
+from padai.planners.emp_tracks import arrival_time, Tracks
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.predictor import Predictor
-from padai.sim import Observation
+from padai.prediction.predictor import Predictor
+from padai.types import Observation
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from padai.polynomial import evaluate, quintic
-from padai.sim import Observation
+from padai.decision.polynomial import evaluate, quintic
+from padai.types import Observation
 
 
 class LateralMove:

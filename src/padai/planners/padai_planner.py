@@ -40,46 +40,39 @@ from pathlib import Path
 
 import numpy as np
 
-from padai.env import action_primitive, EnvConfig, policy_observation, route_speed_limit_mps
+from padai.decision.policy_io import (action_primitive, env_config_of, EnvConfig,
+                                      policy_observation, route_speed_limit_mps)
+from padai.decision.primitives import EndConditions
+from padai.decision.safety import PrimitiveRunner, SafetyMechanism
+from padai.decision.trajectory import Trajectory
+from padai.perception.sensor import PerceptionConfig
 from padai.planners.base import StepSummary
-from padai.predictor import ConstantVelocityPredictor, Predictor
-from padai.safety import PrimitiveRunner, SafetyMechanism
-from padai.scenario import Scenario
-from padai.sim import EgoState, Observation, SimConfig
-from padai.smp import EndConditions
-from padai.trajectory import Trajectory
-
-LEARNED_PREDICTOR = Path('models/predictor.pt')  # relative to the working directory or the repo
-
-
-def shipped_policy(scenario_name: str) -> Path:
-    """The shipped policy of a scenario, `models/<scenario>/policy.pt`: in the working
-    directory if it is there, else in the repository this package was installed from."""
-    rel = Path('models') / scenario_name / 'policy.pt'
-    return rel if rel.exists() else Path(__file__).resolve().parents[3] / rel
+from padai.prediction.predictor import ConstantVelocityPredictor, Predictor
+from padai.shipped import models_dir, shipped_predictor
+from padai.types import EgoState, Observation
+from padai.world.scenario import Scenario
 
 
 def make_predictor(spec: str | Predictor) -> Predictor:
-    """'constant_velocity', 'learned' (`LEARNED_PREDICTOR`; constant velocity with a warning
-    while it does not exist), the path of a learned-predictor checkpoint, or a predictor."""
+    """'constant_velocity', 'learned' (the shipped one, `padai.shipped.shipped_predictor`;
+    constant velocity with a warning while there is none), the path of a learned-predictor
+    checkpoint, or a predictor."""
     if not isinstance(spec, str):
         return spec
     if spec == 'constant_velocity':
         return ConstantVelocityPredictor()
     if spec == 'learned':
-        repo = Path(__file__).resolve().parents[3]
-        found = [p for p in (LEARNED_PREDICTOR, repo / LEARNED_PREDICTOR) if p.exists()]
-        if not found:
-            warnings.warn(f'no learned predictor at {LEARNED_PREDICTOR} (padai train-predictor '
+        path = shipped_predictor()
+        if path is None:
+            warnings.warn(f'no learned predictor in {models_dir()} (padai train-predictor '
                           f'writes it); using constant velocity', stacklevel=3)
             return ConstantVelocityPredictor()
-        path = found[0]
     else:
         path = Path(spec)
         if not path.exists():
             raise ValueError(f'predictor: expected constant_velocity, learned or a checkpoint '
                              f'path, got {spec!r} (no such file)')
-    from padai.learned_predictor import LearnedPredictor
+    from padai.prediction.learned import LearnedPredictor
     return LearnedPredictor.load(path)
 
 
@@ -106,18 +99,18 @@ class PadaiPlanner:
     def __init__(self, checkpoint: str, predictor: str | Predictor = 'constant_velocity',
                  backend: str = 'onnx'):
         # torch only now, so that registering the planner costs the other planners nothing.
-        from padai.checkpoint import from_plain, load_checkpoint
-        from padai.policy_export import load_policy
+        from padai.model.checkpoint import load_checkpoint
+        from padai.model.export import load_policy
 
         path = Path(checkpoint)
         if not path.is_file():
             raise ValueError(f'{path}: no such checkpoint')
         ckpt = load_checkpoint(path)
         self.checkpoint = path
-        self.config: EnvConfig = from_plain(EnvConfig, ckpt['env'])
-        if self.config.sim != SimConfig():
-            warnings.warn(f'{path}: trained with simulator settings {self.config.sim}; the '
-                          f'observation matches training only on a simulator with them',
+        self.config: EnvConfig = env_config_of(ckpt)
+        if self.config.perception != PerceptionConfig():
+            warnings.warn(f'{path}: trained with perception settings {self.config.perception}; '
+                          f'the observation matches training only on a simulator with them',
                           stacklevel=2)
         self.policy = load_policy(path, backend, ckpt)
         self.backend = self.policy.backend  # what runs (a fallback may differ from the ask)

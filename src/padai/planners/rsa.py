@@ -19,12 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from padai.decision.trajectory import Trajectory
 from padai.planners.lateral import LateralMove
-from padai.road import Polyline
-from padai.scenario import Scenario
-from padai.sim import Observation, build_road
-from padai.traffic import route_crossing
-from padai.trajectory import Trajectory
+from padai.types import Observation
+from padai.world.road import build_road, Polyline
+from padai.world.scenario import Scenario
+from padai.world.traffic import route_crossing
 
 
 @dataclass(frozen=True)

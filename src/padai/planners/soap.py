@@ -17,19 +17,19 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from padai.geometry import ccw
-from padai.perception import sensor_origin
+from padai.decision.trajectory import Trajectory
+from padai.perception.sensor import sensor_origin
+from padai.perception.visibility import occluder_edges, visible_region
 from padai.planners.lateral import LateralMove
-from padai.planners.soap_checks import GameParams, crossing_ok
+from padai.planners.soap_checks import crossing_ok, GameParams
 from padai.planners.soap_dynamics import Dynamics, reach_m, stop_distance_m
-from padai.planners.soap_game import (GameWorld, Snapshot, Tracked, is_safe, snapshot,
-                                      track_agents)
-from padai.planners.soap_shadows import (ONCOMING, ShadowParams, ShadowState, hidden_points,
+from padai.planners.soap_game import GameWorld, is_safe, Snapshot, snapshot, track_agents, Tracked
+from padai.planners.soap_shadows import (hidden_points, ONCOMING, ShadowParams, ShadowState,
                                          step_shadows)
-from padai.scenario import Scenario
-from padai.sim import Observation, build_road
-from padai.trajectory import Trajectory
-from padai.visibility import occluder_edges, visible_region
+from padai.types import Observation
+from padai.world.geometry import ccw
+from padai.world.road import build_road
+from padai.world.scenario import Scenario
 
 
 @dataclass(frozen=True)

@@ -14,11 +14,11 @@ import math
 
 import numpy as np
 
+from padai.decision.rss import respond_then_brake_distance_m
 from padai.planners import soap_checks
-from padai.planners.soap_checks import Car, Ego, GameParams, Hidden, crossing_ok
+from padai.planners.soap_checks import Car, crossing_ok, Ego, GameParams, Hidden
 from padai.planners.soap_dynamics import Dynamics
 from padai.planners.soap_game import GameWorld, Snapshot
-from padai.rss import respond_then_brake_distance_m
 
 
 def _pow2(x) -> np.ndarray:

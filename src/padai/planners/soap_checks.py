@@ -23,9 +23,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from padai.planners.soap_dynamics import (Dynamics, brake_travel_m, cover_s, reach_m,
+from padai.decision.rss import respond_then_brake_distance_m
+from padai.planners.soap_dynamics import (brake_travel_m, cover_s, Dynamics, reach_m,
                                           speed_after_m, stop_distance_m)
-from padai.rss import respond_then_brake_distance_m
 
 
 @dataclass(frozen=True)

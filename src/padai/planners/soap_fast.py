@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from padai.planners import soap_batch
-from padai.planners.soap import SoapPlanner, _Node
+from padai.planners.soap import _Node, SoapPlanner
 from padai.planners.soap_game import Snapshot, Tracked
-from padai.planners.soap_shadows import ShadowState, scan_shadows, window
+from padai.planners.soap_shadows import scan_shadows, ShadowState, window
 
 
 class SoapFastPlanner(SoapPlanner):

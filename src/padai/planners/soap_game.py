@@ -13,15 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.geometry import box_corners_one
-from padai.planners.soap_checks import (Car, Conflict, Ego, GameParams, Hidden, Overtake,
-                                        crossing_ok, leader_ok, shadow_stop_ok, shield_ok)
+from padai.planners.soap_checks import (Car, Conflict, crossing_ok, Ego, GameParams, Hidden,
+                                        leader_ok, Overtake, shadow_stop_ok, shield_ok)
 from padai.planners.soap_dynamics import Dynamics
-from padai.planners.soap_shadows import (CROSSING, FORWARD, ONCOMING, ShadowParams, ShadowState,
-                                         Track, build_tracks)
-from padai.road import RoadMap
-from padai.scenario import Scenario
-from padai.sim import Observation
+from padai.planners.soap_shadows import (build_tracks, CROSSING, FORWARD, ONCOMING, ShadowParams,
+                                         ShadowState, Track)
+from padai.types import Observation
+from padai.world.geometry import box_corners_one
+from padai.world.road import RoadMap
+from padai.world.scenario import Scenario
 
 CAR = Dynamics(15.0, 4.0, 8.0)  # SOAP's tracked cars: v_max, a_acc, a_dec
 TRUCK = Dynamics(15.0, 2.0, 4.0)  # ...and its truck

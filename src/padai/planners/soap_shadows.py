@@ -31,12 +31,12 @@ from typing import Callable
 import numpy as np
 import shapely
 
-from padai.geometry import points_in_convex
 from padai.planners.rsa import _lane_chains
 from padai.planners.soap_dynamics import Dynamics, reach_m
-from padai.road import Polyline, RoadMap
-from padai.scenario import Scenario
-from padai.traffic import route_crossing
+from padai.world.geometry import points_in_convex
+from padai.world.road import Polyline, RoadMap
+from padai.world.scenario import Scenario
+from padai.world.traffic import route_crossing
 
 History = tuple[tuple[float, float], ...]  # (t_s, s_in_m), oldest first
 HiddenFn = Callable[[np.ndarray], np.ndarray]  # points [P, 2] -> hidden [P] bool

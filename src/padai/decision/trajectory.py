@@ -1,0 +1,127 @@
+"""Time-stamped ego trajectories: the plan any planner (or any other stack) hands the ego."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from padai.world.geometry import wrap_angle
+from padai.world.scenario import VehicleLimits
+
+# Trajectories may exceed the ego's limits by this factor before they are refused (numerical
+# differentiation of sampled plans is not exact).
+_LIMIT_SLACK = 1.05
+# Heading change allowed between two samples on top of curvature_max x distance [rad]: sampling
+# noise at walking pace, far below a pivot.
+_TURN_TOLERANCE_RAD = 0.05
+
+
+def turn_in_place(x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
+                  curvature_max_1pm: float) -> str | None:
+    """Why the poses turn faster than the car can steer over the distance it covers (a car
+    cannot pivot: |yaw change| <= curvature_max x distance between samples), or None."""
+    ds = np.hypot(np.diff(x_m), np.diff(y_m))
+    turn = np.abs(wrap_angle(np.diff(yaw_rad)))
+    excess = turn - (curvature_max_1pm * _LIMIT_SLACK * ds + _TURN_TOLERANCE_RAD)
+    if len(excess) and excess.max() > 0.0:
+        k = int(np.argmax(excess))
+        return (f'yaw turns {turn[k]:.2f} rad over {ds[k]:.2f} m (curvature limit '
+                f'{curvature_max_1pm} 1/m)')
+    return None
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Arrays of equal length N; t_s is absolute simulation time [s], strictly increasing.
+
+    Times are rounded to whole nanoseconds on construction: that is the resolution of ROS time,
+    so a trajectory handed over ROS (`padai_msgs/Trajectory`, `nav_msgs/Path`) is the very
+    same trajectory as in process, and a lockstep ROS run makes the in-process decisions bit
+    for bit (without it, a time such as 13.000000000000002 s became 13.0 s on the wire, and
+    the ulp that moved the ego could, once in a dozen episodes, shift a decision by 1e-5).
+    """
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+    v_mps: np.ndarray
+    a_mps2: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, 't_s', np.round(np.asarray(self.t_s, dtype=float), 9))
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """(x, y, yaw, v) at absolute time t: linear between samples (yaw the short way round),
+        held at the ends."""
+        ts = self.t_s
+        i = int(np.searchsorted(ts, t, side='right')) - 1
+        if i < 0:
+            i, f = 0, 0.0
+        elif i >= len(ts) - 1:
+            i, f = len(ts) - 2, 1.0
+        else:
+            f = float((t - ts[i]) / (ts[i + 1] - ts[i]))
+        j = i + 1
+
+        def lerp(a: np.ndarray) -> float:
+            return float(a[i] + (a[j] - a[i]) * f)
+
+        dyaw = (self.yaw_rad[j] - self.yaw_rad[i] + math.pi) % (2.0 * math.pi) - math.pi
+        yaw = (float(self.yaw_rad[i] + dyaw * f) + math.pi) % (2.0 * math.pi) - math.pi
+        return lerp(self.x_m), lerp(self.y_m), yaw, lerp(self.v_mps)
+
+
+def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
+                     limits: VehicleLimits, start_tolerance_m: float = 1.0) -> str | None:
+    """Why the ego must not follow `traj` from time `now_s`, or None when it may.
+
+    Refuses: empty or mismatched arrays, non-finite values, non-increasing time, a plan that
+    does not cover [now, now + dt], one that starts more than `start_tolerance_m` from the ego,
+    reversing, accelerations or curvatures beyond the ego's limits, and turning in place.
+    """
+    n = len(traj.t_s)
+    arrays = (traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2)
+    if n < 2:
+        return f'trajectory has {n} points (need at least 2)'
+    if any(len(a) != n for a in arrays):
+        return 'trajectory arrays differ in length'
+    if not np.isfinite(np.stack(arrays)).all():
+        return 'trajectory holds NaN or infinite values'
+    dt = np.diff(traj.t_s)
+    if (dt <= 0.0).any():
+        return 'trajectory time is not strictly increasing'
+    if traj.t_s[0] > now_s + 1e-6 or traj.t_s[-1] < now_s + dt_s - 1e-6:
+        return (f'trajectory covers [{traj.t_s[0]:.3f}, {traj.t_s[-1]:.3f}] s, not '
+                f'[{now_s:.3f}, {now_s + dt_s:.3f}] s')
+    x0, y0, _, _ = traj.sample(now_s)
+    gap = float(np.hypot(x0 - ego_xy[0], y0 - ego_xy[1]))
+    if gap > start_tolerance_m:
+        return f'trajectory starts {gap:.2f} m from the ego (tolerance {start_tolerance_m} m)'
+    if (traj.v_mps < -1e-6).any():
+        return 'trajectory reverses (negative speed)'
+    accel = np.diff(traj.v_mps) / dt
+    if accel.max() > limits.accel_max_mps2 * _LIMIT_SLACK:
+        return f'acceleration {accel.max():.2f} m/s^2 exceeds {limits.accel_max_mps2} m/s^2'
+    if -accel.min() > limits.brake_max_mps2 * _LIMIT_SLACK:
+        return f'deceleration {-accel.min():.2f} m/s^2 exceeds {limits.brake_max_mps2} m/s^2'
+    dx, dy = np.diff(traj.x_m), np.diff(traj.y_m)
+    ds = np.hypot(dx, dy)
+    moving = ds > 0.05
+    if moving.any():
+        # A car moves where it points: yaw must follow the direction of travel...
+        travel = np.arctan2(dy[moving], dx[moving])
+        slip = np.abs(wrap_angle(travel - traj.yaw_rad[:-1][moving])).max()
+        if slip > 0.35:
+            return f'yaw disagrees with the direction of travel by {slip:.2f} rad'
+        # ...and the path it traces must respect the curvature limit.
+        if moving.sum() >= 2:
+            kappa = (np.abs(wrap_angle(np.diff(travel))) / ds[moving][1:]).max()
+            if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
+                return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
+    return turn_in_place(traj.x_m, traj.y_m, traj.yaw_rad, limits.curvature_max_1pm)

@@ -1,0 +1,335 @@
+"""Closed-loop evaluation: seeded episodes of one planner in one scenario, scored, as JSON.
+
+    padai eval --scenario crossroad --planner constant_speed --episodes 100 --seed 0 \\
+        --json out.json [--workers N] [--checkpoint PATH]
+
+Episodes and seeds: episode i (0-based) drives mode `modes[i % len(modes)]`, the scenario's
+modes in file order, with simulator seed `seed + i`. So 100 episodes of a four-mode scenario
+give 25 per mode, and any count splits the modes as evenly as it can (the first modes get one
+more). A run is reproducible from (scenario file, planner, checkpoint, mode, seed), and
+`--workers N` (N processes, 'spawn' context, each building its own simulator and planner by
+name) gives the same runs as a serial evaluation; only the timings differ.
+
+Results file, schema version 1 (JSON; rates are fractions in [0, 1]; a mean speed with no
+successful episode to average is null):
+
+    schema_version  1
+    scenario        scenario name (the file's `name`)
+    scenario_file   path of the scenario file that was run
+    planner         registered planner name
+    checkpoint      path given with --checkpoint, or null
+    episodes, seed  number of episodes, base seed
+    seed_rule       the rule above, as text
+    modes           the scenario's modes, in the order episodes cycle through them
+    success_rate, collision_rate, timeout_rate, offroad_rate
+    mean_speed_mps  mean over successful episodes of each one's mean ego speed [m/s], or null
+    plan_time_ms    wall time per planner.plan call [ms]: p50, p95, p99, mean, calls
+    per_mode        {mode: {episodes, success_rate, collision_rate, timeout_rate, offroad_rate,
+                     mean_speed_mps, plan_time_ms}}
+    runs            one per episode, in episode order: index, mode, seed, outcome (success,
+                    collision, timeout or offroad), reason, mean_speed_mps (over the episode,
+                    as rollout.mean_speed), steps (simulator steps), duration_s (simulation time
+                    at the end) [s], refused_steps (steps whose trajectory the simulator refused)
+    workers, wall_time_s, episodes_per_min_per_worker   how long it took (pool start included)
+    machine         processor, cores, platform, python and numpy versions
+    padai_version, created_utc
+
+`load_results` reads such a file back and checks the version and every key above that a
+consumer relies on, failing with `<file>: <key>: ...`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from padai.config import ConfigError, read_text, Reader
+from padai.evaluation.rollout import mean_speed, run_episode, Summary
+from padai.planners import make_planner, Planner
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario, Scenario
+
+SCHEMA_VERSION = 1
+SEED_RULE = 'episode i: mode modes[i % len(modes)], seed seed + i'
+OUTCOMES = tuple(o.name.lower() for o in Outcome if o is not Outcome.RUNNING)
+RATE_KEYS = ('success_rate', 'collision_rate', 'timeout_rate', 'offroad_rate')
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """One evaluation: which planner, where, how many episodes."""
+
+    scenario: str  # shipped scenario name or path to a YAML file
+    planner: str  # registered planner name
+    checkpoint: str | None = None  # learned weights, for planners that take them
+    episodes: int = 100  # number of episodes, modes cycled
+    seed: int = 0  # base seed: episode i runs with seed + i
+    workers: int = 1  # processes running episodes in parallel
+
+
+def episode_jobs(modes: tuple[str, ...], episodes: int, seed: int) -> list[tuple[int, str, int]]:
+    """(index, mode, seed) of every episode, by the documented rule."""
+    return [(i, modes[i % len(modes)], seed + i) for i in range(episodes)]
+
+
+def run_one(sim: Simulator, planner: Planner, index: int, mode: str,
+            seed: int) -> tuple[dict, list[float]]:
+    """One episode: its `runs` entry and the wall time of each plan call [s]."""
+    times: list[float] = []
+    rec = run_episode(sim, planner, mode, seed, plan_times=times)
+    run = {'index': index, 'mode': mode, 'seed': seed, 'outcome': rec.outcome.name.lower(),
+           'reason': rec.reason, 'mean_speed_mps': mean_speed(rec),
+           'steps': len(rec.steps) - 1, 'duration_s': rec.steps[-1].t_s,
+           'refused_steps': sum(st.refused is not None for st in rec.steps)}
+    return run, times
+
+
+# A worker process's own simulator and planner, built once by _init_worker.
+_WORKER: tuple[Simulator, Planner] | None = None
+
+
+def _init_worker(scenario_file: str, planner: str, checkpoint: str | None) -> None:
+    global _WORKER
+    _WORKER = (Simulator(load_scenario(scenario_file)), make_planner(planner, checkpoint))
+
+
+def _worker_episode(job: tuple[int, str, int]) -> tuple[dict, list[float]]:
+    return run_one(*_WORKER, *job)
+
+
+class Progress:
+    """A one-line progress bar on stderr, drawn only when the stream is a terminal."""
+
+    def __init__(self, total: int, label: str, stream: TextIO | None = None, width: int = 30):
+        self.total, self.label, self.width = total, label, width
+        self.stream = sys.stderr if stream is None else stream
+        self.enabled = self.stream.isatty()
+        self.t0 = time.monotonic()
+        self._drawn = 0.0
+        self._width = 0  # of the line drawn last
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if done < self.total and now - self._drawn < 0.1:
+            return
+        self._drawn = now
+        elapsed = now - self.t0
+        eta = elapsed / done * (self.total - done) if done else 0.0
+        bar = '#' * int(self.width * done / self.total)
+        line = (f'{self.label} [{bar:<{self.width}}] {done}/{self.total} {elapsed:.0f} s, '
+                f'{eta:.0f} s left')
+        self.stream.write(f'\r{line:<{self._width}}')
+        self._width = len(line)
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Wipe the bar, so that what is printed next starts on a clean line."""
+        if self.enabled and self._width:
+            self.stream.write('\r' + ' ' * self._width + '\r')
+            self.stream.flush()
+
+
+def plan_time_stats(times_s: np.ndarray) -> dict:
+    """p50, p95, p99 and mean [ms] of plan-call wall times [s], and the number of calls."""
+    if len(times_s) == 0:
+        return {'p50': None, 'p95': None, 'p99': None, 'mean': None, 'calls': 0}
+    ms = np.asarray(times_s) * 1e3
+    p50, p95, p99 = np.percentile(ms, [50, 95, 99])
+    return {'p50': float(p50), 'p95': float(p95), 'p99': float(p99), 'mean': float(ms.mean()),
+            'calls': int(len(ms))}
+
+
+def metrics(runs: list[dict], times_s: np.ndarray) -> dict:
+    """The scored block (rates, mean speed, plan times) of a set of runs."""
+    s = Summary.of_outcomes((Outcome[r['outcome'].upper()], r['mean_speed_mps']) for r in runs)
+    return {'episodes': s.episodes, 'success_rate': s.success_rate,
+            'collision_rate': s.collision_rate, 'timeout_rate': s.timeout_rate,
+            'offroad_rate': s.offroad_rate,
+            'mean_speed_mps': None if math.isnan(s.speed_mps) else s.speed_mps,
+            'plan_time_ms': plan_time_stats(times_s)}
+
+
+def machine() -> dict:
+    """What ran the evaluation."""
+    return {'processor': platform.processor() or platform.machine(), 'cores': os.cpu_count(),
+            'platform': platform.platform(), 'python': platform.python_version(),
+            'numpy': np.__version__}
+
+
+def _padai_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version('padai')
+    except PackageNotFoundError:
+        return 'unknown'
+
+
+def evaluate(config: EvalConfig) -> dict:
+    """Run the episodes of `config` (in parallel where asked); the results as a JSON-ready dict.
+
+    Raises ConfigError or ValueError for a bad scenario, planner, checkpoint or count.
+    """
+    if config.episodes < 1:
+        raise ValueError(f'episodes: expected at least 1, got {config.episodes}')
+    if config.workers < 1:
+        raise ValueError(f'workers: expected at least 1, got {config.workers}')
+    scenario = load_scenario(config.scenario)
+    planner = make_planner(config.planner, config.checkpoint)  # fails here, not in a worker
+    jobs = episode_jobs(scenario.mode_names, config.episodes, config.seed)
+    workers = min(config.workers, len(jobs))
+    progress = Progress(len(jobs), f'eval {scenario.name}/{config.planner}')
+    results: list[tuple[dict, list[float]]] = []
+    t0 = time.perf_counter()
+    if workers == 1:
+        sim = Simulator(scenario)
+        for job in jobs:
+            results.append(run_one(sim, planner, *job))
+            progress.update(len(results))
+    else:
+        ctx = multiprocessing.get_context('spawn')
+        with ctx.Pool(workers, _init_worker,
+                      (scenario.file, config.planner, config.checkpoint)) as pool:
+            for res in pool.imap_unordered(_worker_episode, jobs):
+                results.append(res)
+                progress.update(len(results))
+        results.sort(key=lambda res: res[0]['index'])
+    wall_s = time.perf_counter() - t0
+    progress.close()
+
+    return assemble_results(scenario, config, [run for run, _ in results],
+                            [t for _, t in results], workers, wall_s)
+
+
+def assemble_results(scenario: Scenario, config: EvalConfig, runs: list[dict],
+                     times_s: list[list[float]], workers: int, wall_s: float) -> dict:
+    """The results dict (schema above) of finished episodes, whoever ran them.
+
+    `runs` are the `runs` entries in episode order, `times_s[i]` the plan times [s] of run i,
+    `wall_s` [s] how long the whole evaluation took on `workers` workers.
+    """
+    times = [np.asarray(t, dtype=float) for t in times_s]
+    per_mode = {}
+    for mode in scenario.mode_names:
+        idx = [i for i, run in enumerate(runs) if run['mode'] == mode]
+        if idx:
+            per_mode[mode] = metrics([runs[i] for i in idx],
+                                     np.concatenate([times[i] for i in idx]))
+    return {'schema_version': SCHEMA_VERSION, 'scenario': scenario.name,
+            'scenario_file': scenario.file, 'planner': config.planner,
+            'checkpoint': config.checkpoint, 'episodes': config.episodes, 'seed': config.seed,
+            'seed_rule': SEED_RULE, 'modes': list(scenario.mode_names),
+            **metrics(runs, np.concatenate(times)), 'per_mode': per_mode, 'runs': runs,
+            'workers': workers, 'wall_time_s': wall_s,
+            'episodes_per_min_per_worker': config.episodes / (wall_s / 60.0) / workers,
+            'machine': machine(), 'padai_version': _padai_version(),
+            'created_utc': datetime.now(timezone.utc).isoformat(timespec='seconds')}
+
+
+def write_results(results: dict, path: Path) -> Path:
+    """Write results as JSON (NaN is refused: a missing value must already be None)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=1, allow_nan=False) + '\n')
+    return path
+
+
+def _integer(r: Reader, name: str, lo: int = 0) -> int:
+    value = r.raw(name)
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        r.fail(r.key(name), f'an integer >= {lo}', value)
+    return value
+
+
+def _speed(r: Reader) -> float | None:
+    """A mean speed [m/s] or null."""
+    return None if r.raw('mean_speed_mps') is None else r.number('mean_speed_mps', lo=0.0)
+
+
+def _check_metrics(r: Reader) -> None:
+    _integer(r, 'episodes', lo=1)
+    for key in RATE_KEYS:
+        r.number(key, lo=0.0, hi=1.0)
+    _speed(r)
+    times = r.child('plan_time_ms')
+    for key in ('p50', 'p95', 'p99'):
+        if times.raw(key) is not None:
+            times.number(key, lo=0.0)
+
+
+def load_results(path: str | Path) -> dict:
+    """Read a results file; checks the schema version and the required keys and types.
+
+    Raises ConfigError (`<file>: <key>: ...`) for an unreadable file, another schema version,
+    a missing key or a wrong value.
+    """
+    path = Path(path)
+    text = read_text(path)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ConfigError(f'{path}: not valid JSON: {err}') from None
+    r = Reader(path, data)
+    version = r.raw('schema_version')
+    if version != SCHEMA_VERSION:
+        r.fail('schema_version', f'{SCHEMA_VERSION} (this padai reads version '
+               f'{SCHEMA_VERSION} only)', version)
+    r.string('scenario')
+    r.string('planner')
+    if r.raw('checkpoint', None) is not None:
+        r.string('checkpoint')
+    episodes = _integer(r, 'episodes', lo=1)
+    _integer(r, 'seed', lo=-2 ** 63)
+    _check_metrics(r)
+    per_mode = r.child('per_mode')
+    for mode in per_mode.data:
+        _check_metrics(per_mode.child(mode))
+    runs = r.items('runs')
+    if len(runs) != episodes:
+        r.fail('runs', f'{episodes} entries (one per episode)', f'{len(runs)} entries')
+    for run in runs:
+        run.string('mode', choices=tuple(per_mode.data))
+        _integer(run, 'seed', lo=-2 ** 63)
+        run.string('outcome', choices=OUTCOMES)
+        run.number('mean_speed_mps', lo=0.0)
+        _integer(run, 'steps', lo=0)
+    return data
+
+
+def format_summary(results: dict) -> str:
+    """A plain-text table of the results: one row per mode, then all episodes."""
+    def pct(x: float) -> str:
+        return f'{100.0 * x:.1f}'
+
+    def row(label: str, m: dict[str, Any]) -> str:
+        speed = '-' if m['mean_speed_mps'] is None else f'{m["mean_speed_mps"]:.2f}'
+        t = m['plan_time_ms']
+        return (f'{label:<10} {m["episodes"]:>8} {pct(m["success_rate"]):>8} '
+                f'{pct(m["collision_rate"]):>10} {pct(m["timeout_rate"]):>8} '
+                f'{pct(m["offroad_rate"]):>8} {speed:>9} {t["p50"]:>8.3f} {t["p95"]:>8.3f} '
+                f'{t["p99"]:>8.3f}')
+
+    head = (f'{"mode":<10} {"episodes":>8} {"success%":>8} {"collision%":>10} '
+            f'{"timeout%":>8} {"offroad%":>8} {"speed m/s":>9} {"plan p50":>8} '
+            f'{"p95 ms":>8} {"p99 ms":>8}')
+    lines = [f'{results["scenario"]} / {results["planner"]}: {results["episodes"]} episodes, '
+             f'seeds {results["seed"]}..{results["seed"] + results["episodes"] - 1}, '
+             f'{results["workers"]} worker(s), {results["wall_time_s"]:.1f} s '
+             f'({results["episodes_per_min_per_worker"]:.0f} episodes/min/worker)', head,
+             '-' * len(head)]
+    lines += [row(mode, m) for mode, m in results['per_mode'].items()]
+    lines.append(row('all', results))
+    return '\n'.join(lines)

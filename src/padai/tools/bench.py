@@ -1,0 +1,218 @@
+"""`make bench`: simulator throughput, visibility latency, planning time and evaluation
+throughput, pinned to one core.
+
+    python -m padai.tools.bench [--episodes N] [--eval-episodes M]
+
+Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
+visibility and observation for every step); the constant-speed planner that feeds it is timed
+apart. The crossroad is also run with four crossing agents (its `both` mode doubled). Then every
+registered planner that needs no checkpoint is evaluated (`padai.evaluation.evaluate`, one
+worker, M episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and
+episodes per minute, which on one core is the throughput of one `padai eval` worker. Last, the
+Pad-AI planner's time per decision (observation, policy, primitive, safety check) and per plan
+call, with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
+And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import time
+
+import numpy as np
+
+from padai.evaluation.evaluate import EvalConfig, evaluate
+from padai.perception.visibility import occluder_edges, visible_region
+from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario, Scenario
+
+
+def crossroad_four_agents() -> Scenario:
+    """The crossroad with a `four` mode: the `both` pair and a second pair 3-5 s later."""
+    sc = load_scenario('crossroad')
+    both = sc.modes['both']
+    later = tuple(dataclasses.replace(
+        a, name=f'{a.name}_2', arrival=dataclasses.replace(a.arrival, offset_s=(3.0, 5.0)))
+        for a in both.agents)
+    four = dataclasses.replace(both, name='four', agents=both.agents + later)
+    return dataclasses.replace(sc, modes={**sc.modes, 'four': four})
+
+
+def bench_scenario(scenario: Scenario, modes: tuple[str, ...], episodes: int) -> dict:
+    sim = Simulator(scenario)
+    planner = ConstantSpeedPlanner()
+    step_s, plan_s, vis_s, agents = [], 0.0, [], []
+    for mode in modes:
+        for seed in range(episodes):
+            planner.reset(scenario)
+            obs = sim.reset(mode, seed)
+            while True:
+                t0 = time.perf_counter()
+                traj = planner.plan(obs)
+                t1 = time.perf_counter()
+                res = sim.step(traj)
+                step_s.append(time.perf_counter() - t1)
+                plan_s += t1 - t0
+                agents.append(len(sim.traffic.active()))
+                # Time the visibility polygon alone on the same scene.
+                edges = sim.perception.building_edges
+                foot = sim.traffic.footprints()
+                if len(foot):
+                    edges = np.concatenate([edges, occluder_edges(list(foot))])
+                t2 = time.perf_counter()
+                visible_region(sim.sensor_xy(), scenario.sensor.range_m, edges,
+                               sim.config.arc_tolerance_m)
+                vis_s.append(time.perf_counter() - t2)
+                obs = res.observation
+                if res.outcome is not Outcome.RUNNING:
+                    break
+    step = np.array(step_s)
+    vis = np.array(vis_s) * 1e3
+    return {'steps': len(step), 'steps_per_s': len(step) / step.sum(),
+            'step_p50_ms': float(np.percentile(step, 50) * 1e3),
+            'step_p99_ms': float(np.percentile(step, 99) * 1e3),
+            'plan_ms': plan_s / len(step) * 1e3, 'mean_agents': float(np.mean(agents)),
+            'vis_p50_ms': float(np.percentile(vis, 50)),
+            'vis_p99_ms': float(np.percentile(vis, 99))}
+
+
+def bench_planners(episodes_per_mode: int) -> None:
+    """Print plan-call p50/p99 and evaluation episodes per minute per planner and scenario."""
+    head = (f'{"planner":<16} {"scenario":<15} {"episodes":>8} {"plan p50":>9} {"plan p99":>9} '
+            f'{"episodes/min":>12}')
+    print(f'\nplanners: {episodes_per_mode} episode(s) per mode, one worker')
+    print(head)
+    print('-' * len(head))
+    for name in PLANNERS:
+        try:
+            make_planner(name)
+        except ValueError as err:  # needs a checkpoint
+            print(f'{name:<16} skipped: {err}')
+            continue
+        for scenario in ('overtake', 't_intersection', 'crossroad'):
+            n = episodes_per_mode * len(load_scenario(scenario).modes)
+            r = evaluate(EvalConfig(scenario, name, episodes=n))
+            t = r['plan_time_ms']
+            print(f'{name:<16} {scenario:<15} {n:>8} {t["p50"]:>7.3f}ms {t["p99"]:>7.3f}ms '
+                  f'{r["episodes_per_min_per_worker"]:>12.0f}')
+
+
+def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
+    """Print the Pad-AI planner's decision time (observation, policy, primitive and safety
+    check; onnx backend) and its policy call alone, p50/p99, per scenario; with no checkpoint
+    given, the scenario's shipped policy, or else a freshly initialised (untrained) one,
+    exported to ONNX first."""
+    import tempfile
+    from pathlib import Path
+
+    from padai.decision.policy_io import EnvConfig
+    from padai.evaluation.evaluate import episode_jobs, run_one
+    from padai.model.checkpoint import initial_checkpoint
+    from padai.model.export import export_onnx
+    from padai.planners.padai_planner import PadaiPlanner
+    from padai.shipped import shipped_policy
+
+    label = checkpoint or 'shipped policy where there is one, else untrained'
+    print(f'\npadai planner: {label}, onnx backend, {episodes_per_mode} episode(s) per mode')
+    head = (f'{"scenario":<15} {"decisions":>9} {"decide p50":>10} {"decide p99":>10} '
+            f'{"policy p50":>10} {"policy p99":>10} {"plan p50":>9} {"plan p99":>9} '
+            f'{"session":>8}')
+    print(head)
+    print('-' * len(head))
+    with tempfile.TemporaryDirectory(prefix='padai-bench-') as tmp:
+        for name in ('overtake', 't_intersection', 'crossroad'):
+            path = checkpoint or shipped_policy(name)
+            if path is None:
+                path = initial_checkpoint(Path(tmp) / f'{name}.pt', EnvConfig(scenario=name))
+                export_onnx(path, path.with_suffix('.onnx'))
+                print(f'{name:<15} (untrained policy)')
+            planner = PadaiPlanner(str(path))
+            sc = load_scenario(name)
+            sim, decide, policy, plan = Simulator(sc), [], [], []
+            for job in episode_jobs(sc.mode_names, episodes_per_mode * len(sc.modes), 0):
+                plan += run_one(sim, planner, *job)[1]
+                decide += [d.compute_s for d in planner.decisions]
+                policy += [d.policy_s for d in planner.decisions]
+            ms = [np.percentile(np.array(x) * 1e3, [50, 99]) for x in (decide, policy, plan)]
+            print(f'{name:<15} {len(decide):>9} {ms[0][0]:>8.3f}ms {ms[0][1]:>8.3f}ms '
+                  f'{ms[1][0]:>8.3f}ms {ms[1][1]:>8.3f}ms {ms[2][0]:>7.3f}ms {ms[2][1]:>7.3f}ms '
+                  f'{planner.policy.startup_s * 1e3:>6.1f}ms')
+    print('target: decision p99 < 5 ms on one core')
+
+
+def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
+    """The ROS stack in real time (`padai stack up --realtime`, Pad-AI on the crossroad, the
+    nodes as processes on every core): wall time from the sim's step to the trajectory
+    stamped with it, p50/p99 over about `ticks` ticks (15 s episodes at 10 Hz)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    episodes = max(1, round(ticks / 150))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = f'{tmp}/rt.json'
+        cmd = [sys.executable, '-m', 'padai.tools.cli', 'stack', 'up', '--scenario', 'crossroad',
+               '--planner', 'padai', '--realtime', '--episodes', str(episodes), '--seed',
+               '1000', '--json', out]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60 + 30 * episodes,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
+                              else None)
+        if done.returncode != 0:
+            print(f'ROS real-time bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
+            return
+        res = json.loads(open(out).read())
+    lat = res['tick_latency_ms']
+    print(f'ROS stack, real time (crossroad, padai, {episodes} episodes, all cores): sim tick '
+          f'-> trajectory p50 {lat["p50_ms"]:.1f} ms, p95 {lat["p95_ms"]:.1f} ms, p99 '
+          f'{lat["p99_ms"]:.1f} ms, max {lat["max_ms"]:.1f} ms over {lat["answered"]} ticks '
+          f'({lat["unanswered"]} unanswered); success {100 * res["success_rate"]:.0f} %')
+    print('target: p99 < 30 ms')
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
+    parser.add_argument('--eval-episodes', type=int, default=2,
+                        help='episodes per mode for the planner timings')
+    parser.add_argument('--ros-ticks', type=int, default=1000,
+                        help='ticks of the ROS real-time latency run (0: skip it)')
+    parser.add_argument('--padai-checkpoint', default=None,
+                        help='policy of the padai planner timings (default: the shipped ones)')
+    args = parser.parse_args(argv)
+    cores = None
+    if hasattr(os, 'sched_setaffinity'):
+        cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {sorted(cores)[0]})
+    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
+          f'python {platform.python_version()}, numpy {np.__version__}; pinned to one core')
+    rows = []
+    for name in ('overtake', 't_intersection', 'crossroad'):
+        sc = load_scenario(name)
+        rows.append((f'{name} (all modes)', bench_scenario(sc, sc.mode_names, args.episodes)))
+    four = bench_scenario(crossroad_four_agents(), ('four',), args.episodes)
+    rows.append(('crossroad, four agents', four))
+    head = (f'{"scenario":<26} {"steps":>6} {"agents":>6} {"steps/s":>8} {"step p50":>9} '
+            f'{"step p99":>9} {"vis p50":>8} {"vis p99":>8} {"plan":>7}')
+    print(head)
+    print('-' * len(head))
+    for label, r in rows:
+        print(f'{label:<26} {r["steps"]:>6} {r["mean_agents"]:>6.1f} {r["steps_per_s"]:>8.0f} '
+              f'{r["step_p50_ms"]:>7.3f}ms {r["step_p99_ms"]:>7.3f}ms {r["vis_p50_ms"]:>6.3f}ms '
+              f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
+    print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
+    bench_planners(args.eval_episodes)
+    bench_padai(args.eval_episodes, args.padai_checkpoint)
+    if args.ros_ticks > 0:
+        bench_ros_realtime(args.ros_ticks, cores)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

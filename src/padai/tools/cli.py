@@ -1,0 +1,293 @@
+"""The `padai` command line: scenarios, render, simulate, demo, eval, report, rerun, stack, ..."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from padai.config import ConfigError
+from padai.tools import rerun_log
+
+
+def _scenario_and_mode(name: str, mode: str | None):
+    from padai.world.scenario import load_scenario
+
+    scenario = load_scenario(name)
+    if mode is not None and mode not in scenario.modes:
+        raise ConfigError(f'{name}: unknown mode {mode!r} (modes: '
+                          f'{", ".join(scenario.mode_names)})')
+    return scenario
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from padai.world.scenario import list_scenarios, load_scenario
+
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        print(f'{name}: {sc.description}')
+        for mode in sc.modes.values():
+            print(f'  {mode.name:<10} {mode.description}')
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from padai.evaluation.rollout import run_episode
+    from padai.planners import make_planner
+    from padai.sim.simulator import Simulator
+    from padai.tools.render import draw_step
+
+    scenario = _scenario_and_mode(args.scenario, args.mode)
+    sim = Simulator(scenario)
+    record = run_episode(sim, make_planner(args.planner), args.mode, args.seed,
+                         until_s=args.time)
+    step = record.steps[-1]
+    out = draw_step(sim, step, args.output, title=(
+        f'{scenario.name} / {record.mode} / seed {args.seed} / t = {step.t_s:.1f} s'))
+    print(f'wrote {out} (t = {step.t_s:.1f} s, {record.outcome.name.lower()})')
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from padai.evaluation.rollout import mean_speed, run_episode
+    from padai.planners import make_planner
+    from padai.sim.simulator import Simulator
+
+    scenario = _scenario_and_mode(args.scenario, args.mode)
+    sim = Simulator(scenario)
+    record = run_episode(sim, make_planner(args.planner), args.mode, args.seed)
+    print(f'{scenario.name} mode={record.mode} seed={args.seed}: {record.outcome.name.lower()} '
+          f'({record.reason}) after {record.steps[-1].t_s:.1f} s, mean speed '
+          f'{mean_speed(record):.1f} m/s')
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from padai.tools.demo import run_demo
+
+    for planner in args.planner.split(','):
+        run_demo(episodes_per_mode=args.episodes, out_dir=args.out, planner_name=planner)
+        print()
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from padai.evaluation.evaluate import EvalConfig, evaluate, format_summary, write_results
+
+    results = evaluate(EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes,
+                                  args.seed, args.workers))
+    print(format_summary(results))
+    if args.json is not None:
+        print(f'wrote {write_results(results, args.json)}')
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from padai.evaluation.reproduce import reproduce
+
+    failed = 0
+    for path in args.results:
+        c = reproduce(path, args.workers)
+        failed += bool(c.differences)
+        print(f'{path}: ' + (f'{len(c.differences)} differences' if c.differences
+                             else f'the same, {c.episodes} episodes'))
+        for line in c.differences[:args.show]:
+            print(f'  {line}')
+    return 1 if failed else 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from padai.tools.report import make_report
+
+    for path in make_report(args.results, args.out, figures=args.figures):
+        print(f'wrote {path}')
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from padai.learning.train import run
+
+    return run(args)
+
+
+def cmd_collect_prediction_data(args: argparse.Namespace) -> int:
+    from padai.learning.prediction_data import collect_dataset, CollectionConfig, parse_seeds
+    from padai.learning.predictor_training import command_line
+    from padai.prediction.features import PredictionDataConfig
+
+    cfg = CollectionConfig(tuple(args.scenarios.split(',')), tuple(args.planners.split(',')),
+                           parse_seeds(args.train_seeds), parse_seeds(args.heldout_seeds),
+                           PredictionDataConfig(step_stride=args.stride))
+    meta = collect_dataset(args.out, cfg, command_line())
+    for split, info in meta['splits'].items():
+        print(f'{split}: {info["samples"]} samples from seeds {args.__dict__[split + "_seeds"]} '
+              f'({info["wall_s"]} s)')
+    print(f'wrote {args.out}')
+    return 0
+
+
+def cmd_train_predictor(args: argparse.Namespace) -> int:
+    import torch
+
+    from padai.learning.predictor_training import command_line, run_training, TrainConfig
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    run_training(args.data, args.out, TrainConfig(epochs=args.epochs, seed=args.seed,
+                                                  max_samples=args.max_samples),
+                 init=args.init, command=command_line(), timing_episodes=args.timing_episodes)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from padai.model.export import export_onnx
+
+    if not args.checkpoint.is_file():
+        raise ConfigError(f'{args.checkpoint}: no such checkpoint')
+    out = args.output or args.checkpoint.with_suffix('.onnx')
+    print(f'wrote {export_onnx(args.checkpoint, out)}')
+    return 0
+
+
+def cmd_stack_up(args: argparse.Namespace) -> int:
+    from padai_ros.stack import up  # imports rclpy: only for this command
+
+    return up(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='padai', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    sub.add_parser('scenarios', help='list the shipped scenarios and their modes').set_defaults(
+        fn=cmd_scenarios)
+
+    def episode_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
+        p.add_argument('--mode', default=None, help='mode (default: drawn from the seed)')
+        p.add_argument('--seed', type=int, default=0)
+        p.add_argument('--planner', default='constant_speed')
+
+    p = sub.add_parser('render', help='draw a top-down picture of a scene')
+    episode_args(p)
+    p.add_argument('--time', type=float, default=0.0, help='simulation time to draw [s]')
+    p.add_argument('-o', '--output', type=Path, default=Path('scene.png'))
+    p.set_defaults(fn=cmd_render)
+
+    p = sub.add_parser('simulate', help='run one episode and print its outcome')
+    episode_args(p)
+    p.set_defaults(fn=cmd_simulate)
+
+    p = sub.add_parser('demo', help='every scenario and mode: outcome table and pictures')
+    p.add_argument('--episodes', type=int, default=25, help='episodes per mode')
+    p.add_argument('--out', type=Path, default=Path('out/demo'))
+    p.add_argument('--planner', default='constant_speed,padai',
+                   help='comma-separated planners; padai runs where a policy is shipped')
+    p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser('eval', help='closed-loop evaluation of a planner; metrics as JSON')
+    p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
+    p.add_argument('--planner', required=True)
+    p.add_argument('--checkpoint', default=None, help='learned weights, for planners that take '
+                   'them')
+    p.add_argument('--episodes', type=int, default=100, help='episodes, modes cycled evenly')
+    p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
+    p.add_argument('--workers', type=int, default=1, help='parallel processes')
+    p.add_argument('--json', type=Path, default=None, help='write the results here')
+    p.set_defaults(fn=cmd_eval)
+
+    p = sub.add_parser('reproduce', help='re-run recorded eval results and compare them '
+                       'episode by episode (exit 1 on any difference)')
+    p.add_argument('results', nargs='+', type=Path, help='JSON files written by padai eval')
+    p.add_argument('--workers', type=int, default=1, help='parallel processes')
+    p.add_argument('--show', type=int, default=10, help='differences listed per file')
+    p.set_defaults(fn=cmd_reproduce)
+
+    p = sub.add_parser('report', help='paper-style table and episode figures from eval results')
+    p.add_argument('results', nargs='+', type=Path, help='JSON files written by padai eval')
+    p.add_argument('-o', '--out', type=Path, default=Path('out/report'))
+    p.add_argument('--figures', type=int, default=None, help='figures of the first N episodes '
+                   'of each file (default: the first episode of each outcome)')
+    p.set_defaults(fn=cmd_report)
+
+    p = sub.add_parser('train', help='train the Pad-AI policy with PPO on one scenario')
+    from padai.learning.train import add_arguments
+    add_arguments(p)
+    p.set_defaults(fn=cmd_train)
+
+    p = sub.add_parser('collect-prediction-data', help='auto-labelled agent histories and '
+                       'futures for the learned predictor (train and held-out splits)')
+    p.add_argument('--out', type=Path, required=True, help='directory for the split files')
+    p.add_argument('--train-seeds', default='0:45', help="seeds, e.g. '0:45' or '1,2,5'")
+    p.add_argument('--heldout-seeds', default='10000:10015', help='seeds never trained on')
+    p.add_argument('--scenarios', default='overtake,t_intersection,crossroad')
+    p.add_argument('--planners', default='constant_speed,rsa,emp', help='ego planners, each runs '
+                   'every episode')
+    p.add_argument('--stride', type=int, default=3, help='take samples every N steps')
+    p.set_defaults(fn=cmd_collect_prediction_data)
+
+    p = sub.add_parser('train-predictor', help='train the learned short-term predictor; '
+                       'ADE/FDE on the held-out split beside constant velocity')
+    p.add_argument('--data', type=Path, required=True, help='written by '
+                   'collect-prediction-data')
+    p.add_argument('--out', type=Path, default=Path('models/predictor.pt'))
+    p.add_argument('--epochs', type=int, default=12)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--init', type=Path, default=None, help='fine-tune this checkpoint')
+    p.add_argument('--max-samples', type=int, default=0, help='train on the first N only')
+    p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
+    p.add_argument('--timing-episodes', type=int, default=1, help='episodes a mode to time '
+                   'predict calls on (0: skip)')
+    p.set_defaults(fn=cmd_train_predictor)
+
+    p = sub.add_parser('export', help="the checkpoint's deterministic policy (normalisation "
+                       'included) as ONNX')
+    p.add_argument('--checkpoint', type=Path, required=True, help='written by padai train')
+    p.add_argument('-o', '--output', type=Path, default=None,
+                   help='default: the checkpoint path with suffix .onnx (where the padai '
+                   'planner looks)')
+    p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser('rerun', help='log one episode to Rerun (a viewer or an .rrd file)')
+    rerun_log.add_arguments(p)
+    p.set_defaults(fn=rerun_log.cmd_rerun)
+
+    p = sub.add_parser('stack', help='the ROS 2 stack: its nodes as processes, episodes')
+    stack = p.add_subparsers(dest='stack_command', required=True)
+    p = stack.add_parser('up', help='start the nodes of a stack description, run episodes '
+                         'through them (results as padai eval), stop them')
+    p.add_argument('--scenario', default='crossroad', help='shipped name or path to a YAML file')
+    p.add_argument('--mode', default=None, help='run this mode only (default: cycle the modes)')
+    p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
+    p.add_argument('--planner', default='padai', help='constant_speed, emp, rsa or padai')
+    p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
+    p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
+    step = p.add_mutually_exclusive_group()
+    step.add_argument('--lockstep', dest='lockstep', action='store_true', default=True,
+                      help='the sim waits for each plan: deterministic (default)')
+    step.add_argument('--realtime', dest='lockstep', action='store_false',
+                      help='the sim runs on the wall clock')
+    p.add_argument('--rerun', nargs='+', default=None, metavar=('spawn|save', 'PATH'),
+                   help='run the viz node: a live viewer, or an .rrd file')
+    p.add_argument('--record', type=Path, default=None, metavar='DIR',
+                   help='run the record node: a bag in DIR')
+    p.add_argument('--json', type=Path, default=None, help='write the results here')
+    p.add_argument('--stack', type=Path, default=None, metavar='FILE', help='stack description '
+                   '(default: padai_bringup/config/stack.yaml)')
+    p.add_argument('--domain-id', type=int, default=None, metavar='N', help='ROS_DOMAIN_ID '
+                   '(default: a free one, locked as scripts/with_ros_domain.sh does)')
+    p.set_defaults(fn=cmd_stack_up)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.fn(args)
+    except (ConfigError, ValueError) as err:
+        print(f'padai {args.command}: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

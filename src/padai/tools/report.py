@@ -1,0 +1,241 @@
+"""`padai report RESULTS... -o DIR`: the paper-style table and per-episode figures.
+
+    padai report out/cs_overtake.json out/cs_crossroad.json -o out/report [--figures N]
+
+`table.md` and `table.csv`: one row per planner (with its checkpoint's file name, if any), one
+column group per scenario, in the order the files name them: success rate [%], collision
+rate [%] and mean speed of the successful episodes [m/s] (the paper's Table II).
+
+`figures/*.png`, like the paper's Figs. 4-7: the whole episode from above (the ego's path, its
+footprint and a faint visible region every `snapshot_s`, observed agents solid green and hidden
+agents dashed red at those moments) and the ego's speed over time below it. A results file holds
+no trajectories, so each chosen episode is re-run in-process from (scenario file, planner,
+checkpoint, mode, seed), which the simulator reproduces bit for bit. Chosen by default: the first
+episode of each outcome in each results file; with `--figures N`, its first N episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from padai.evaluation.evaluate import load_results
+from padai.evaluation.rollout import run_episode
+from padai.planners import make_planner
+from padai.sim.simulator import EpisodeRecord, Simulator
+from padai.tools.render import draw_map, EGO, HIDDEN, save, SEEN, VISIBLE
+from padai.world.geometry import box_corners_one
+from padai.world.scenario import load_scenario
+
+METRICS = (('SR %', 'sr_pct'), ('CR %', 'cr_pct'), ('speed m/s', 'speed_mps'))
+
+
+def planner_label(results: dict) -> str:
+    """The table row of a results file: the planner, and its checkpoint's file name if any."""
+    ckpt = results.get('checkpoint')
+    return results['planner'] if ckpt is None else f'{results["planner"]} ({Path(ckpt).name})'
+
+
+def gather(files: list[Path]) -> dict[tuple[str, str], tuple[Path, dict]]:
+    """Load results files, keyed by (planner label, scenario) in the order given.
+
+    Raises ConfigError for a bad file, ValueError where two files give the same cell.
+    """
+    cells: dict[tuple[str, str], tuple[Path, dict]] = {}
+    for path in files:
+        res = load_results(path)
+        key = (planner_label(res), res['scenario'])
+        if key in cells:
+            raise ValueError(f'{path}: {key[0]} in {key[1]} is also in {cells[key][0]}')
+        cells[key] = (Path(path), res)
+    return cells
+
+
+def table(cells: dict[tuple[str, str], tuple[Path, dict]]) -> tuple[list[str], list[list]]:
+    """Scenarios (column groups) and rows [planner, then SR %, CR %, speed per scenario]; a
+    missing cell or speed is None."""
+    planners = list(dict.fromkeys(p for p, _ in cells))
+    scenarios = list(dict.fromkeys(s for _, s in cells))
+    rows = []
+    for planner in planners:
+        row: list = [planner]
+        for scenario in scenarios:
+            res = cells.get((planner, scenario), (None, None))[1]
+            if res is None:
+                row += [None, None, None]
+            else:
+                row += [100.0 * res['success_rate'], 100.0 * res['collision_rate'],
+                        res['mean_speed_mps']]
+        rows.append(row)
+    return scenarios, rows
+
+
+def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) -> list[Path]:
+    """Write `table.md` (rounded, '-' where missing) and `table.csv` (full precision, empty
+    where missing)."""
+    scenarios, rows = table(cells)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def fmt(x: float | None, digits: int) -> str:
+        return '-' if x is None else f'{x:.{digits}f}'
+
+    head = ['planner'] + [f'{s} {name}' for s in scenarios for name, _ in METRICS]
+    lines = ['| ' + ' | '.join(head) + ' |', '|---' + '|---:' * (len(head) - 1) + '|']
+    for row in rows:
+        values = [fmt(x, 2 if i % 3 == 2 else 1) for i, x in enumerate(row[1:])]
+        lines.append('| ' + ' | '.join([row[0]] + values) + ' |')
+    n = sorted({res['episodes'] for _, res in cells.values()})
+    lines += ['', 'SR: success rate, CR: collision rate, speed: mean ego speed of the successful '
+              f'episodes [m/s]; {"/".join(map(str, n))} episodes per cell, modes split evenly.',
+              'Sources: ' + ', '.join(f'`{path}`' for path, _ in cells.values())]
+    md = out_dir / 'table.md'
+    md.write_text('\n'.join(lines) + '\n')
+    path_csv = out_dir / 'table.csv'
+    with path_csv.open('w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['planner'] + [f'{s}_{key}' for s in scenarios for _, key in METRICS])
+        for row in rows:
+            w.writerow([row[0]] + ['' if x is None else round(x, 6) for x in row[1:]])
+    return [md, path_csv]
+
+
+def choose_runs(results: dict, figures: int | None) -> list[dict]:
+    """The first `figures` runs, or (None) the first run of each outcome, in episode order."""
+    if figures is not None:
+        return results['runs'][:figures]
+    first: dict[str, dict] = {}
+    for run in results['runs']:
+        first.setdefault(run['outcome'], run)
+    return sorted(first.values(), key=lambda run: run['index'])
+
+
+def replay(results: dict, run: dict) -> tuple[Simulator, EpisodeRecord]:
+    """Re-run one episode of a results file in-process."""
+    file = results.get('scenario_file')
+    scenario = load_scenario(file if file and Path(file).exists() else results['scenario'])
+    sim = Simulator(scenario)
+    planner = make_planner(results['planner'], results.get('checkpoint'))
+    record = run_episode(sim, planner, run['mode'], run['seed'])
+    if record.outcome.name.lower() != run['outcome'] or len(record.steps) - 1 != run['steps']:
+        print(f'padai report: warning: {results["scenario"]}/{results["planner"]} episode '
+              f'{run["index"]} re-ran as {record.outcome.name.lower()} after '
+              f'{len(record.steps) - 1} steps, recorded {run["outcome"]} after {run["steps"]} '
+              '(planner or code changed?)', file=sys.stderr)
+    return sim, record
+
+
+def _view(sim: Simulator, record: EpisodeRecord, snaps: list[int]) -> tuple[tuple, tuple]:
+    """x and y limits [m]: the ego's path and the agents within sensor range at the snapshots,
+    with a margin, at least 1:5 high to wide."""
+    r = sim.scenario.sensor.range_m
+    pts = [(st.ego.x_m, st.ego.y_m) for st in record.steps]
+    for k in snaps:
+        st = record.steps[k]
+        near = np.hypot(st.agent_states[:, 0] - st.ego.x_m, st.agent_states[:, 1] - st.ego.y_m)
+        pts += [tuple(a[:2]) for a in st.agent_states[near < r]]
+    pts = np.array(pts)
+    lo, hi = pts.min(axis=0) - 10.0, pts.max(axis=0) + 10.0
+    half_h = max(0.5 * (hi[1] - lo[1]), 0.1 * (hi[0] - lo[0]))
+    mid = 0.5 * (lo[1] + hi[1])
+    return (lo[0], hi[0]), (mid - half_h, mid + half_h)
+
+
+def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = '',
+                 snapshot_s: float = 1.5) -> Path:
+    """A PNG of one recorded episode: top-down scene with snapshots every `snapshot_s` [s]
+    (ego footprint, faint visible region, observed/hidden agents), ego speed below."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon as MplPolygon
+
+    steps, spec = record.steps, sim.scenario.ego
+    every = max(1, round(snapshot_s / sim.scenario.dt_s))
+    snaps = list(range(0, len(steps), every))
+    if snaps[-1] != len(steps) - 1:
+        snaps.append(len(steps) - 1)
+    xlim, ylim = _view(sim, record, snaps)
+    # Size the scene's panel to its aspect, so a long straight road is not a strip in white.
+    scene_h = float(np.clip(10.0 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 2.0, 6.5))
+    fig, (ax, ax_v) = plt.subplots(2, 1, figsize=(11, scene_h + 3.4), dpi=100,
+                                   gridspec_kw={'height_ratios': [scene_h + 0.8, 2.6]})
+    draw_map(ax, sim, lane_width_pt=0.6)
+    labelled: set[str] = set()
+
+    def label(name: str) -> str | None:
+        if name in labelled:
+            return None
+        labelled.add(name)
+        return name
+
+    for n, k in enumerate(snaps):
+        st = steps[k]
+        last = k == len(steps) - 1
+        ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.06,
+                                edgecolor=VISIBLE, lw=0.5, zorder=3,
+                                label=label('visible region')))
+        fade = 0.35 + 0.65 * n / max(1, len(snaps) - 1)
+        e = st.ego
+        ax.add_patch(MplPolygon(box_corners_one(e.x_m, e.y_m, e.yaw_rad, spec.length_m,
+                                                spec.width_m), facecolor=EGO, alpha=fade,
+                                edgecolor='k', lw=1.2 if last else 0.5, zorder=6,
+                                label=label('ego')))
+        ax.annotate(f'{st.t_s:.1f} s', (e.x_m, e.y_m), xytext=(0, -11),
+                    textcoords='offset points', ha='center', fontsize=6, zorder=7)
+        for agent_id, a, seen in zip(st.agent_ids, st.agent_states, st.observed):
+            corners = box_corners_one(a[0], a[1], a[2], a[4], a[5])
+            if seen:
+                style = dict(facecolor=SEEN, alpha=fade, edgecolor='k', lw=0.5,
+                             label=label('observed agent'))
+            else:
+                style = dict(facecolor='none', edgecolor=HIDDEN, alpha=fade, ls='--', lw=1.0,
+                             label=label('hidden agent'))
+            ax.add_patch(MplPolygon(corners, zorder=5, **style))
+            if last:
+                ax.annotate(str(agent_id), (a[0], a[1]), ha='center', va='center',
+                            fontsize=6, zorder=7)
+    path = np.array([(st.ego.x_m, st.ego.y_m) for st in steps])
+    ax.plot(path[:, 0], path[:, 1], color=EGO, lw=1.2, zorder=6)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(title or f'{record.scenario} / {record.mode} / seed {record.seed}')
+    ax.legend(loc='upper left', fontsize=7)
+
+    t = np.array([st.t_s for st in steps])
+    v = np.array([st.ego.v_mps for st in steps])
+    ax_v.plot(t, v, color=EGO, lw=1.5)
+    ax_v.plot(t[snaps], v[snaps], 'o', color=EGO, ms=3)
+    limit = max(sim.road.lanes[lane_id].speed_limit_mps for lane_id in spec.route)
+    ax_v.axhline(limit, color='#999999', lw=0.8, ls=':', label='speed limit')
+    ax_v.set_xlim(0.0, max(t[-1], sim.scenario.dt_s))
+    ax_v.set_ylim(0.0, 1.15 * max(v.max(), limit, 1.0))
+    ax_v.set_xlabel('time [s]')
+    ax_v.set_ylabel('ego speed [m/s]')
+    ax_v.grid(alpha=0.3)
+    ax_v.legend(loc='lower left', fontsize=7)
+    ax_v.set_title(f'{record.outcome.name.lower()}: {record.reason}', fontsize=9)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def make_report(files: list[Path], out_dir: Path, figures: int | None = None) -> list[Path]:
+    """Table and figures for `files` into `out_dir`; the paths written."""
+    out_dir = Path(out_dir)
+    cells = gather(files)
+    written = write_table(cells, out_dir)
+    for _, res in cells.values():
+        for run in choose_runs(res, figures):
+            sim, record = replay(res, run)
+            name = (f'{res["planner"]}_{res["scenario"]}_{run["index"]:03d}_{run["mode"]}_seed'
+                    f'{run["seed"]}_{run["outcome"]}.png')
+            written.append(draw_episode(
+                sim, record, out_dir / 'figures' / name,
+                title=(f'{planner_label(res)} / {res["scenario"]} / {run["mode"]} / seed '
+                       f'{run["seed"]}')))
+    return written

@@ -1,0 +1,294 @@
+"""Scenario files: typed, validated descriptions of the paper's occlusion scenarios.
+
+A scenario is data (YAML under `padai/world/scenarios/`); this module turns a file into frozen
+dataclasses or fails with one line naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from padai.config import ConfigError, load_yaml, read_each, Reader
+
+SCENARIO_DIR = Path(__file__).parent / 'scenarios'
+AGENT_CLASSES = ('car', 'truck')
+
+Range = tuple[float, float]
+
+
+def sample(rng: np.random.Generator, r: Range) -> float:
+    """Uniform draw from a range; always consumes one draw so streams stay aligned."""
+    u = rng.random()
+    return float(r[0] + (r[1] - r[0]) * u)
+
+
+@dataclass(frozen=True)
+class LaneSpec:
+    lane_id: str
+    centerline: tuple[tuple[float, float], ...]
+    width_m: float
+    speed_limit_mps: float
+    successors: tuple[str, ...]
+    fillet_m: float  # radius used to round the centreline's corners [m]
+
+
+@dataclass(frozen=True)
+class BuildingSpec:
+    building_id: int
+    polygon: tuple[tuple[float, float], ...]  # convex, any orientation
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    range_m: float  # sensor range [m]
+    mount_x_m: float  # sensor position ahead of the ego's centre [m]
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    accel_max_mps2: float
+    brake_max_mps2: float
+    curvature_max_1pm: float
+    fallback_decel_mps2: float  # deceleration when a trajectory is refused [m/s^2]
+
+
+@dataclass(frozen=True)
+class EgoSpec:
+    route: tuple[str, ...]
+    start_s_m: Range  # start along the route [m]
+    start_speed_mps: Range
+    goal_s_m: float  # reaching this arc length along the route is success [m]
+    length_m: float
+    width_m: float
+    lateral_offset_range_m: Range  # usable lateral offsets from the route centre [m]
+    limits: VehicleLimits
+
+
+@dataclass(frozen=True)
+class IdmSpec:
+    accel_mps2: float = 1.5
+    decel_mps2: float = 3.0  # comfortable deceleration b [m/s^2]
+    brake_max_mps2: float = 8.0  # physical limit on IDM's deceleration [m/s^2]
+    time_headway_s: float = 1.5
+    min_gap_m: float = 2.0
+    delta: float = 4.0
+
+
+@dataclass(frozen=True)
+class ArrivalSpec:
+    """Timing of a hidden agent relative to the ego.
+
+    The agent is placed so that, at its desired speed, it reaches the point `at_s_m` of its
+    route (default: where its route crosses the ego route) `offset_s` after the ego would reach
+    the same place driving at its start speed. Offset 0 is a head-on meeting.
+    """
+
+    at_s_m: float | None
+    offset_s: Range
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    name: str
+    agent_class: str
+    route: tuple[str, ...]
+    length_m: float
+    width_m: float
+    desired_speed_mps: Range
+    start_s_m: Range | None  # where it starts along its route, or None with `arrival`
+    arrival: ArrivalSpec | None
+    yielding: bool  # waits at its stop line while the ego is about to cross
+    stop_line_s_m: float | None  # along its route; required when yielding
+    gap_acceptance_s: float  # a yielding agent goes when the ego is this far away in time
+    idm: IdmSpec
+
+
+@dataclass(frozen=True)
+class ModeSpec:
+    name: str
+    description: str
+    agents: tuple[AgentSpec, ...]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    file: str
+    dt_s: float
+    timeout_s: float
+    sensor: SensorSpec
+    lanes: tuple[LaneSpec, ...]
+    buildings: tuple[BuildingSpec, ...]
+    junctions: tuple[tuple[tuple[float, float], ...], ...]  # extra drivable polygons
+    ego: EgoSpec
+    agents: tuple[AgentSpec, ...]  # present in every mode
+    modes: dict[str, ModeSpec] = field(hash=False)
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        return tuple(self.modes)
+
+
+def _lane(r: Reader) -> LaneSpec:
+    return LaneSpec(
+        lane_id=r.string('id'),
+        centerline=r.points('centerline'),
+        width_m=r.number('width_m', lo=1.0, hi=10.0),
+        speed_limit_mps=r.number('speed_limit_mps', lo=0.1, hi=50.0),
+        successors=r.strings('successors', []),
+        fillet_m=r.number('fillet_m', 0.0, lo=0.0, hi=100.0))
+
+
+def _building(r: Reader) -> BuildingSpec:
+    return BuildingSpec(building_id=int(r.number('id', lo=0, hi=2**31)),
+                        polygon=r.points('polygon', min_count=3))
+
+
+def _idm(r: Reader) -> IdmSpec:
+    d = IdmSpec()
+    return IdmSpec(accel_mps2=r.number('accel_mps2', d.accel_mps2, lo=0.1, hi=10.0),
+                   decel_mps2=r.number('decel_mps2', d.decel_mps2, lo=0.1, hi=10.0),
+                   brake_max_mps2=r.number('brake_max_mps2', d.brake_max_mps2, lo=0.1, hi=15.0),
+                   time_headway_s=r.number('time_headway_s', d.time_headway_s, lo=0.0, hi=10.0),
+                   min_gap_m=r.number('min_gap_m', d.min_gap_m, lo=0.0, hi=50.0),
+                   delta=r.number('delta', d.delta, lo=1.0, hi=10.0))
+
+
+def _agent(r: Reader) -> AgentSpec:
+    start = r.raw('start_s_m', None)
+    arrival = None
+    if 'arrival' in r.data:
+        a = r.child('arrival')
+        at = a.raw('at_s_m', None)
+        arrival = ArrivalSpec(at_s_m=None if at is None else a.number('at_s_m', lo=0.0),
+                              offset_s=a.range('offset_s', lo=-60.0, hi=60.0))
+        a.done()
+    if (start is None) == (arrival is None):
+        raise ConfigError(f'{r.file}: {r.key("start_s_m")}: expected exactly one of start_s_m '
+                          f'or arrival, got {"both" if start is not None else "neither"}')
+    yielding = r.boolean('yielding', False)
+    stop = r.raw('stop_line_s_m', None)
+    if yielding and stop is None:
+        raise ConfigError(f'{r.file}: {r.key("stop_line_s_m")}: missing (required when '
+                          f'yielding is true)')
+    idm_r = r.child('idm', {})
+    idm = _idm(idm_r)
+    idm_r.done()
+    return AgentSpec(
+        name=r.string('name'),
+        agent_class=r.string('class', 'car', choices=AGENT_CLASSES),
+        route=r.strings('route'),
+        length_m=r.number('length_m', 4.6, lo=1.0, hi=25.0),
+        width_m=r.number('width_m', 1.9, lo=0.5, hi=4.0),
+        desired_speed_mps=r.range('desired_speed_mps', lo=0.0, hi=50.0),
+        start_s_m=None if start is None else r.range('start_s_m', lo=0.0),
+        arrival=arrival,
+        yielding=yielding,
+        stop_line_s_m=None if stop is None else r.number('stop_line_s_m', lo=0.0),
+        gap_acceptance_s=r.number('gap_acceptance_s', 4.0, lo=0.0, hi=30.0),
+        idm=idm)
+
+
+def _ego(r: Reader) -> EgoSpec:
+    lim = r.child('limits')
+    limits = VehicleLimits(
+        accel_max_mps2=lim.number('accel_max_mps2', lo=0.1, hi=10.0),
+        brake_max_mps2=lim.number('brake_max_mps2', lo=0.1, hi=15.0),
+        curvature_max_1pm=lim.number('curvature_max_1pm', lo=0.01, hi=1.0),
+        fallback_decel_mps2=lim.number('fallback_decel_mps2', lo=0.1, hi=15.0))
+    lim.done()
+    return EgoSpec(
+        route=r.strings('route'),
+        start_s_m=r.range('start_s_m', lo=0.0),
+        start_speed_mps=r.range('start_speed_mps', lo=0.0, hi=50.0),
+        goal_s_m=r.number('goal_s_m', lo=0.0),
+        length_m=r.number('length_m', 4.8, lo=1.0, hi=25.0),
+        width_m=r.number('width_m', 1.9, lo=0.5, hi=4.0),
+        lateral_offset_range_m=r.range('lateral_offset_range_m', [0.0, 0.0], lo=-20.0, hi=20.0),
+        limits=limits)
+
+
+def _mode(name: str, r: Reader) -> ModeSpec:
+    return ModeSpec(name=name, description=r.string('description', ''),
+                    agents=read_each(r.items('agents', []), _agent))
+
+
+def _check_references(s: Scenario) -> None:
+    lanes = {lane.lane_id: lane for lane in s.lanes}
+    if len(lanes) != len(s.lanes):
+        raise ConfigError(f'{s.file}: lanes: expected unique ids, got duplicates')
+    for lane in s.lanes:
+        for succ in lane.successors:
+            if succ not in lanes:
+                raise ConfigError(f'{s.file}: lanes.{lane.lane_id}.successors: expected a lane '
+                                  f'id, got {succ!r}')
+
+    def check_route(key: str, route: tuple[str, ...]) -> None:
+        if not route:
+            raise ConfigError(f'{s.file}: {key}: expected at least one lane id, got []')
+        for i, lane_id in enumerate(route):
+            if lane_id not in lanes:
+                raise ConfigError(f'{s.file}: {key}: expected lane ids ({", ".join(lanes)}), '
+                                  f'got {lane_id!r}')
+            if i + 1 < len(route) and route[i + 1] not in lanes[lane_id].successors:
+                raise ConfigError(f'{s.file}: {key}: expected {route[i + 1]!r} to be a '
+                                  f'successor of {lane_id!r}')
+
+    check_route('ego.route', s.ego.route)
+    for i, a in enumerate(s.agents):
+        check_route(f'agents[{i}].route', a.route)
+    for name, mode in s.modes.items():
+        for i, a in enumerate(mode.agents):
+            check_route(f'modes.{name}.agents[{i}].route', a.route)
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario by file path or by the name of a shipped scenario."""
+    path = Path(path_or_name)
+    if not path.suffix:
+        path = SCENARIO_DIR / f'{path_or_name}.yaml'
+        if not path.exists():
+            raise ConfigError(f'{path_or_name}: unknown scenario (shipped: '
+                              f'{", ".join(list_scenarios())})')
+    r = Reader(path, load_yaml(path))
+    modes_r = r.child('modes')
+    if not modes_r.data:
+        raise ConfigError(f'{path}: modes: expected at least one mode, got none')
+    modes = {}
+    for name in modes_r.data:
+        child = modes_r.child(str(name))
+        modes[str(name)] = _mode(str(name), child)
+        child.done()
+    modes_r.done()
+    sensor_r = r.child('sensor')
+    sensor = SensorSpec(range_m=sensor_r.number('range_m', lo=1.0, hi=500.0),
+                        mount_x_m=sensor_r.number('mount_x_m', 0.0, lo=-10.0, hi=10.0))
+    sensor_r.done()
+    ego_r = r.child('ego')
+    ego = _ego(ego_r)
+    ego_r.done()
+    scenario = Scenario(
+        name=r.string('name'),
+        description=r.string('description', ''),
+        file=str(path),
+        dt_s=r.number('dt_s', 0.1, lo=0.01, hi=1.0),
+        timeout_s=r.number('timeout_s', lo=1.0, hi=3600.0),
+        sensor=sensor,
+        lanes=read_each(r.items('lanes'), _lane),
+        buildings=read_each(r.items('buildings', []), _building),
+        junctions=read_each(r.items('junctions', []), lambda j: j.points('polygon', min_count=3)),
+        ego=ego,
+        agents=read_each(r.items('agents', []), _agent),
+        modes=modes)
+    r.done()
+    _check_references(scenario)
+    return scenario
+
+
+def list_scenarios() -> list[str]:
+    """Names of the shipped scenarios."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
