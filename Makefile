@@ -39,8 +39,10 @@ demo: setup
 	    --rerun save out/demo/$$s.rrd --json out/demo/$$s.json || exit 1; \
 	done
 
+# Simulator, visibility, planner, evaluation and ROS stack timings, pinned to one core; options:
+# `padai bench --help`.
 bench: setup
-	$(IN_ENV) python -m padai.tools.bench
+	$(IN_ENV) padai bench
 
 # The baselines' table in the README: 100 episodes per scenario and planner, seeds 1000-1099
 # (never used for training), then the paper-style table and figures.

@@ -2,7 +2,7 @@
 
     python scripts/rerun_screenshots.py [--out docs/images] [--rrd-dir build/rerun]
 
-Each episode is logged with `padai.tools.rerun_log.main` (what `padai rerun` runs) to an .rrd up to
+Each episode is logged with `padai rerun` (in-process, `padai.tools.cli.main`) to an .rrd up to
 a moment with an agent the ego cannot see yet. A headless native viewer (no window, no display:
 Vulkan in software, Mesa's lavapipe, `apt-get install mesa-vulkan-drivers`), listening on
 127.0.0.1 only, opens the file, and once it has had time to load it writes a screenshot of its
@@ -19,6 +19,7 @@ from pathlib import Path
 
 from padai.shipped import shipped_policy
 from padai.tools import rerun_log
+from padai.tools.cli import main as padai
 
 ROOT = Path(__file__).resolve().parents[1]
 # scenario, mode, seed, planner, until [s], camera (x, y, height [m]) or None to follow the ego
@@ -60,9 +61,9 @@ def main(argv=None) -> int:
         view = [] if camera is None else ['--focus', str(camera[0]), str(camera[1]),
                                           '--height', str(camera[2])]
         policy = ['--checkpoint', str(shipped_policy(scenario))] if planner == 'padai' else []
-        rerun_log.main(['--scenario', scenario, '--mode', mode, '--seed', str(seed),
-                        '--planner', planner, *policy, '--until', str(until_s), *view,
-                        '--save', str(rrd)])
+        padai(['rerun', '--scenario', scenario, '--mode', mode, '--seed', str(seed),
+               '--planner', planner, *policy, '--until', str(until_s), *view,
+               '--save', str(rrd)])
         png = args.out / f'rerun_{scenario}.png'
         screenshot(rrd, png, args.port, args.load_s)
         print(f'wrote {png}')

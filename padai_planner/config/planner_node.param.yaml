@@ -1,8 +1,8 @@
 # Parameters of padai_planner/planner_node (defaults; the descriptions are the node's own).
 # Use: python -m padai_planner.planner_node --ros-args --params-file padai_planner/config/planner_node.param.yaml
-planner:
+/**:
   ros__parameters:
-    # padai | emp | rsa | constant_speed
+    # a registered planner (padai.planners.PLANNERS; `ros2 param describe` lists them)
     planner: 'padai'
     # build the planner for this scenario at start-up, so that the first step does not wait for
     # the model to load ('': at the first step of each new scenario)

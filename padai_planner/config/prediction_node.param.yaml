@@ -1,6 +1,6 @@
 # Parameters of padai_planner/prediction_node (defaults; the descriptions are the node's own).
 # Use: python -m padai_planner.prediction_node --ros-args --params-file padai_planner/config/prediction_node.param.yaml
-prediction:
+/**:
   ros__parameters:
     # 'constant_velocity', 'learned' (models/predictor.pt) or a learned-predictor checkpoint
     # path

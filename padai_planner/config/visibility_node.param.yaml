@@ -1,6 +1,6 @@
 # Parameters of padai_planner/visibility_node (defaults; the descriptions are the node's own).
 # Use: python -m padai_planner.visibility_node --ros-args --params-file padai_planner/config/visibility_node.param.yaml
-visibility:
+/**:
   ros__parameters:
     # observed history kept per agent [steps]
     history_steps: 30

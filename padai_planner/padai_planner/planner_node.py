@@ -1,4 +1,4 @@
-"""`planner_node`: a planner (Pad-AI, EMP, RSA or constant speed) behind ROS topics.
+"""`planner_node`: a registered planner (`padai.planners.PLANNERS`) behind ROS topics.
 
 For each step whose ego state, visible region, observed agents and episode status have arrived
 (and, for `planner:=padai` with `predictions:=topic`, the prediction node's predictions), builds
@@ -25,8 +25,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
+from padai.decision.rss import rss_preset
+from padai.decision.safety import SafetyConfig
 from padai.decision.trajectory import Trajectory
-from padai.planners import make_planner
+from padai.planners import describe_planners, make_planner, registered
 from padai.planners.base import summarize
 from padai.planners.padai_planner import PadaiPlanner
 from padai.prediction.predictor import GivenPredictor
@@ -43,7 +45,7 @@ from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_n
 
 @dataclass(frozen=True)
 class PlannerParams:
-    planner: str = param('padai', 'padai | emp | rsa | constant_speed')
+    planner: str = param('padai', f'a registered planner: {describe_planners()}')
     scenario: str = param('', "build the planner for this scenario at start-up, so that the "
                           "first step does not wait for the model to load ('': at the first "
                           'step of each new scenario)')
@@ -81,6 +83,7 @@ class PlannerNode(Node):
     def __init__(self, **node_options):
         super().__init__('planner', **node_options)
         self.p = declare_parameters(self, PlannerParams)
+        registered(self.p.planner, self.p.checkpoint or None)  # a bad name: ValueError now
         self.given = None
         self.planners: dict[str, object] = {}  # by scenario (padai: its checkpoint)
         self.planner = None
@@ -180,9 +183,14 @@ class PlannerNode(Node):
                      None)
 
     def stop(self, ego: EgoState) -> Trajectory:
-        decel = 4.0
-        if self.scenario is not None:
-            decel = scenario_and_road(self.scenario)[0].ego.limits.fallback_decel_mps2
+        """Braking in place of a plan: at the scenario's fallback deceleration (the
+        simulator's, for a refused trajectory); before any scenario is known, at the safety
+        mechanism's proper-response deceleration."""
+        name = self.scenario or self.p.scenario
+        if name:
+            decel = scenario_and_road(name)[0].ego.limits.fallback_decel_mps2
+        else:
+            decel = rss_preset(SafetyConfig().rss_preset).brake_min_mps2
         return stop_trajectory(ego, decel)
 
     def publish(self, t: float, traj: Trajectory, fields: dict, compute_s: float,

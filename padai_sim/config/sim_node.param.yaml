@@ -1,6 +1,6 @@
 # Parameters of padai_sim/sim_node (defaults; the descriptions are the node's own).
 # Use: python -m padai_sim.sim_node --ros-args --params-file padai_sim/config/sim_node.param.yaml
-sim:
+/**:
   ros__parameters:
     # shipped scenario name or path to a YAML file
     scenario: 't_intersection'

@@ -22,7 +22,7 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
 
-from padai.decision.trajectory import Trajectory
+from padai.decision.trajectory import stopping_trajectory, Trajectory
 from padai.perception.sensor import WorldAgents
 from padai.prediction.predictor import Prediction
 from padai.types import EgoState, ObservedAgent, Outcome
@@ -387,11 +387,9 @@ def trajectory_from_path(m: Path) -> Trajectory:
 def stop_trajectory(ego: EgoState, decel_mps2: float, dt_s: float = 0.1,
                     horizon_s: float = 3.0) -> Trajectory:
     """Braking along the current heading at `decel_mps2` to a stop (then standing)."""
-    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
-    t_stop = ego.v_mps / decel_mps2 if decel_mps2 > 0 else 0.0
-    tc = np.minimum(tau, t_stop)
-    dist = ego.v_mps * tc - 0.5 * decel_mps2 * tc ** 2
-    v = np.maximum(ego.v_mps - decel_mps2 * tau, 0.0)
     c, s = math.cos(ego.yaw_rad), math.sin(ego.yaw_rad)
-    return Trajectory(ego.t_s + tau, ego.x_m + c * dist, ego.y_m + s * dist,
-                      np.full_like(tau, ego.yaw_rad), v, np.where(tau < t_stop, -decel_mps2, 0.0))
+
+    def ahead(tau: np.ndarray, dist: np.ndarray, v: np.ndarray):
+        return ego.x_m + c * dist, ego.y_m + s * dist, np.full_like(tau, ego.yaw_rad)
+
+    return stopping_trajectory(ego.t_s, ego.v_mps, decel_mps2, ahead, 0.0, horizon_s, dt_s)

@@ -31,10 +31,12 @@ def lane_limit(name: str) -> float:
 
 
 def test_registered():
-    assert PLANNERS['emp'] is EmPlanner and EmPlanner.name == 'emp'
+    assert PLANNERS['emp'].factory is EmPlanner and EmPlanner.name == 'emp'
 
 
-@pytest.mark.parametrize('name', SCENARIOS)
+# Slow: the overtake's episodes (the truck passed at length), shared through `episode`.
+@pytest.mark.parametrize('name', [pytest.param('overtake', marks=pytest.mark.slow),
+                                  't_intersection', 'crossroad'])
 def test_free_road_reaches_goal_at_about_the_speed_limit(name):
     rec = episode(name, 'none', 0)
     assert rec.outcome is Outcome.SUCCESS
@@ -46,6 +48,7 @@ def test_free_road_reaches_goal_at_about_the_speed_limit(name):
     assert all(st.refused is None for st in rec.steps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('seed', [0, 1])
 def test_passes_the_slow_truck_in_the_opposing_lane_and_returns(seed):
     rec = episode('overtake', 'none', seed)
@@ -98,6 +101,7 @@ def test_yields_to_a_visible_crossing_car():
     assert (car_y[at_conflict] < -1.75 - 0.5 * 4.6 - 0.95).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('name', SCENARIOS)
 def test_never_refused_in_any_mode(name):
     sc = load_scenario(name)

@@ -102,6 +102,7 @@ def test_stopping_at_the_intersection_times_out_as_truncation():
     assert env.sim.ego.v_mps < 0.1 and env.sim.ego.s_m < env.scenario.ego.goal_s_m
 
 
+@pytest.mark.slow
 def test_reward_terms_sum_to_the_reward_and_follow_the_outcome():
     env = PadaiEnv(EnvConfig(scenario='overtake'))
     rng = np.random.default_rng(0)

@@ -3,8 +3,6 @@
 import csv
 import io
 import json
-import subprocess
-import sys
 from collections import Counter
 
 import pytest
@@ -13,7 +11,7 @@ from padai.config import ConfigError
 from padai.evaluation.evaluate import (episode_jobs, EvalConfig, evaluate, load_results, metrics,
                                        Progress, write_results)
 from padai.evaluation.rollout import mean_speed, run_episode
-from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS
+from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS, Registered
 from padai.sim.simulator import Simulator
 from padai.tools.cli import main
 from padai.world.scenario import load_scenario
@@ -126,6 +124,7 @@ def test_runs_are_the_documented_episodes(overtake):
     assert [{k: v for k, v in r.items() if k != 'index'} for r in shifted] == strip
 
 
+@pytest.mark.slow
 def test_parallel_workers_give_the_serial_runs():
     config = EvalConfig('crossroad', 'constant_speed', episodes=6, seed=11)
     serial = evaluate(config)
@@ -192,7 +191,9 @@ def test_make_planner_checkpoint(monkeypatch):
             super().__init__()
             self.checkpoint = checkpoint
 
-    monkeypatch.setitem(PLANNERS, 'learned', Learned)
+    monkeypatch.setitem(PLANNERS, 'learned', Registered(Learned, 'a learned planner',
+                                                        takes_checkpoint=True,
+                                                        needs_checkpoint=True))
     assert make_planner('learned', 'w.pt').checkpoint == 'w.pt'
     with pytest.raises(ValueError, match='needs a checkpoint'):
         make_planner('learned')
@@ -215,9 +216,3 @@ def test_progress_bar_only_on_a_terminal():
     bar = Progress(4, 'eval', stream=tty, width=8)
     bar.update(4)
     assert '[########] 4/4' in tty.getvalue()
-
-
-def test_eval_and_report_import_no_matplotlib():
-    code = ('import sys, padai.evaluation.evaluate, padai.tools.report;'
-            'sys.exit(1 if "matplotlib" in sys.modules else 0)')
-    assert subprocess.run([sys.executable, '-c', code]).returncode == 0

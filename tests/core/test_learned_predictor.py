@@ -160,6 +160,7 @@ def test_displacement_metrics_by_hand():
     assert m['ade_2s'] == pytest.approx(1.05) and m['fde_2s'] == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_tiny_training_is_deterministic_and_learns(split):
     cfg = TrainConfig(epochs=4, max_samples=384, batch_size=32, seed=7)
     a, losses_a = train(split, TINY, cfg, log=lambda _: None)
@@ -240,6 +241,7 @@ def test_shipped_checkpoint_beats_constant_velocity():
         report['dataset']['splits']['heldout']['seeds'])
 
 
+@pytest.mark.slow
 def test_command_line_collects_and_trains(tmp_path, capsys):
     from padai.tools.cli import main
 

@@ -42,7 +42,8 @@ def reference(checkpoint):
     return jobs, [env_episode(env, agent, normalizer, mode, seed) for _, mode, seed in jobs]
 
 
-pytestmark = pytest.mark.usefixtures('one_thread')
+# Slow: nearly every test needs `checkpoint`, a PPO update and an ONNX export (about 10 s).
+pytestmark = [pytest.mark.usefixtures('one_thread'), pytest.mark.slow]
 
 
 def planner_episode(planner, mode, seed):
@@ -72,7 +73,7 @@ def planner_episode(planner, mode, seed):
 
 
 def test_registered_and_needs_a_checkpoint():
-    assert PLANNERS['padai'] is PadaiPlanner
+    assert PLANNERS['padai'].factory is PadaiPlanner and PLANNERS['padai'].needs_checkpoint
     with pytest.raises(ValueError, match='needs a checkpoint'):
         make_planner('padai')
     with pytest.raises(ValueError, match='no such checkpoint'):

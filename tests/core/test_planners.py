@@ -23,9 +23,16 @@ def checkpoint(tmp_path_factory):
     return str(path)
 
 
-@pytest.mark.parametrize('planner', sorted(PLANNERS))
-@pytest.mark.parametrize('name, hidden_mode', [('crossroad', 'both'), ('overtake', 'early'),
-                                               ('t_intersection', 'late')])
+def hidden_agent_cases():
+    """(scenario, mode with hidden agents, planner) for every planner; slow: SOAP's searches
+    behind the truck, and the padai planner (its `checkpoint` is exported to ONNX first)."""
+    for name, mode in (('crossroad', 'both'), ('overtake', 'early'), ('t_intersection', 'late')):
+        for planner in sorted(PLANNERS):
+            slow = planner == 'padai' or (name == 'overtake' and planner.startswith('soap'))
+            yield pytest.param(name, mode, planner, marks=[pytest.mark.slow] if slow else [])
+
+
+@pytest.mark.parametrize('name, hidden_mode, planner', list(hidden_agent_cases()))
 @pytest.mark.filterwarnings('ignore:.*trained on')
 def test_no_planner_can_see_a_hidden_agent(planner, name, hidden_mode, request):
     """Two worlds, same seed, one with hidden agents: until one is observed, the planner must
@@ -57,6 +64,7 @@ def test_no_planner_can_see_a_hidden_agent(planner, name, hidden_mode, request):
     assert steps > 5
 
 
+@pytest.mark.slow
 def test_rsa_never_overtakes_the_truck_behind_which_it_cannot_see():
     sim = Simulator(load_scenario('overtake'))
     for mode in ('none', 'several'):
@@ -68,6 +76,7 @@ def test_rsa_never_overtakes_the_truck_behind_which_it_cannot_see():
         assert mean < truck_speed + 1.5  # it follows the truck
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('name', ['t_intersection', 'crossroad'])
 def test_rsa_slows_for_the_blind_corner_and_is_safe(name):
     sc = load_scenario(name)
@@ -87,3 +96,37 @@ def test_rsa_plans_are_always_accepted():
         sim = Simulator(load_scenario(name))
         rec = run_episode(sim, make_planner('rsa'), sim.scenario.mode_names[-1], 2)
         assert all(st.refused is None for st in rec.steps)
+
+
+@pytest.mark.parametrize('name', sorted(PLANNERS))
+def test_registration_says_how_the_factory_takes_a_checkpoint(name):
+    """`Registered` states what `make_planner` passes; the factory's signature agrees."""
+    import inspect
+
+    planner = PLANNERS[name]
+    arg = inspect.signature(planner.factory).parameters.get('checkpoint')
+    assert planner.takes_checkpoint == (arg is not None)
+    assert planner.needs_checkpoint == (arg is not None and arg.default is arg.empty)
+    assert planner.description and planner.factory.name == name
+
+
+def test_make_planner_builds_by_the_registration(monkeypatch):
+    from padai.planners import ConstantSpeedPlanner, Registered
+
+    class Optional(ConstantSpeedPlanner):
+        def __init__(self, checkpoint='default.pt'):
+            super().__init__()
+            self.checkpoint = checkpoint
+
+    monkeypatch.setitem(PLANNERS, 'optional', Registered(Optional, 'weights optional',
+                                                         takes_checkpoint=True))
+    assert make_planner('optional').checkpoint == 'default.pt'
+    assert make_planner('optional', 'w.pt').checkpoint == 'w.pt'
+    with pytest.raises(ValueError, match=r"unknown planner 'nope' \(known: constant_speed, "):
+        make_planner('nope')
+    with pytest.raises(ValueError, match="planner 'padai' needs a checkpoint"):
+        make_planner('padai')
+    with pytest.raises(ValueError, match="planner 'rsa' takes no checkpoint \\(got 'w.pt'\\)"):
+        make_planner('rsa', 'w.pt')
+    with pytest.raises(ValueError, match='must take one'):
+        Registered(Optional, 'inconsistent', needs_checkpoint=True)

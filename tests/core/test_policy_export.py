@@ -13,6 +13,9 @@ from padai.model.checkpoint import load_checkpoint
 from padai.model.export import export_onnx, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY, TorchPolicy
 from padai.tools.cli import main
 
+# Slow: every test needs `exported`, a PPO update and an ONNX export (about 10 s).
+pytestmark = pytest.mark.slow
+
 TOLERANCE = 1e-5
 
 

@@ -126,6 +126,7 @@ def losses(csv):
             if tag.startswith(('losses/', 'eval/', 'charts/episodic'))}
 
 
+@pytest.mark.slow
 def test_same_seed_same_training(tmp_path):
     a = run(tmp_path, 'a', norm_obs=True)
     b = run(tmp_path, 'b', norm_obs=True)
@@ -139,12 +140,14 @@ def test_same_seed_same_training(tmp_path):
     assert losses(c.scalars_csv) != losses(a.scalars_csv)
 
 
+@pytest.mark.slow
 def test_async_envs_give_the_same_run_as_sync(tmp_path):
     a = run(tmp_path, 'sync', total_steps=256, eval_episodes=1)
     b = run(tmp_path, 'async', total_steps=256, eval_episodes=1, async_envs=True)
     assert losses(a.scalars_csv) == losses(b.scalars_csv)
 
 
+@pytest.mark.slow
 def test_outputs_checkpoint_and_resume(tmp_path):
     res = run(tmp_path, 'run', tensorboard=True, checkpoint_every=256)
     out = tmp_path / 'run'

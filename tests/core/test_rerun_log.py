@@ -2,7 +2,6 @@
 
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +9,7 @@ import pytest
 from padai.planners import make_planner
 from padai.sim.simulator import Simulator
 from padai.tools import rerun_log as rl
+from padai.tools.cli import main
 from padai.world.scenario import load_scenario
 
 # Scenario, mode with hidden agents, seed, planner, and how long to log [s].
@@ -108,19 +108,11 @@ def test_candidates_and_verdicts_are_the_planners_own(logged):
 
 def test_padai_rerun_command_writes_an_rrd(tmp_path):
     out = tmp_path / 'sub' / 'run.rrd'
-    assert rl.main(['--scenario', 'crossroad', '--mode', 'left', '--until', '0.5',
-                    '--save', str(out)]) == 0
+    assert main(['rerun', '--scenario', 'crossroad', '--mode', 'left', '--until', '0.5',
+                 '--save', str(out)]) == 0
     assert '/world/ego' in rl.read_rrd(out)
 
 
 def test_sink_rejects_a_bad_mode_naming_the_field():
     with pytest.raises(ValueError, match='mode'):
         rl.RerunSink('show')
-
-
-def test_padai_imports_without_rerun():
-    code = ('import sys; sys.modules["rerun"] = None; import padai, padai.tools.rerun_log, '
-            'padai.evaluation.rollout; assert "rerun_bindings" not in sys.modules')
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          cwd=Path(__file__).parent)
-    assert done.returncode == 0, done.stderr

@@ -105,6 +105,7 @@ def test_infeasible_primitive_is_never_executed():
     assert ex.result.observation.ego.v_mps < obs.ego.v_mps  # it braked instead
 
 
+@pytest.mark.slow
 def test_mechanism_never_adds_collisions_to_the_blind_ego():
     """It cannot save an ego that is already committed when a car emerges late, but braking on
     its verdicts must never cause a collision that driving on would have avoided."""
@@ -115,3 +116,22 @@ def test_mechanism_never_adds_collisions_to_the_blind_ego():
             without = drive_at_constant_speed('crossroad', mode, seed, None)[1]
             if with_mech[-1].result.outcome is Outcome.COLLISION:
                 assert without[-1].result.outcome is Outcome.COLLISION, (mode, seed)
+
+
+def test_stopping_trajectory_brakes_to_a_standstill_along_its_placement():
+    from padai.decision.trajectory import stopping_trajectory
+
+    seen = {}
+
+    def along_x(tau, s, v):
+        seen.update(tau=tau, s=s, v=v)
+        return 5.0 + s, np.zeros_like(s), np.zeros_like(s)
+
+    traj = stopping_trajectory(2.0, 6.0, 4.0, along_x, s0_m=1.0)  # stops after 1.5 s
+    assert traj.t_s[0] == 2.0 and traj.t_s[-1] == pytest.approx(5.0) and len(traj) == 31
+    np.testing.assert_allclose(traj.v_mps, np.maximum(6.0 - 4.0 * seen['tau'], 0.0))
+    assert seen['s'][0] == 1.0 and seen['s'][-1] == pytest.approx(1.0 + 6.0 ** 2 / (2 * 4.0))
+    np.testing.assert_array_equal(traj.x_m, 5.0 + seen['s'])
+    assert (traj.a_mps2[:15] == -4.0).all() and (traj.a_mps2[15:] == 0.0).all()
+    with pytest.raises(ValueError, match='deceleration > 0'):
+        stopping_trajectory(0.0, 6.0, 0.0, along_x)

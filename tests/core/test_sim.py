@@ -174,6 +174,7 @@ def test_yielding_agent_waits_at_its_stop_line_while_the_ego_passes():
         assert agent.committed  # then it went
 
 
+@pytest.mark.slow
 def test_hidden_agents_are_dangerous_for_the_blind_ego():
     """In every mode with a hidden agent, the constant-speed ego collides in a clear share."""
     for name in ('overtake', 't_intersection', 'crossroad'):

@@ -21,7 +21,8 @@ TRUCK = Car(60.0, 5.0, 12.0, Dynamics(15.0, 2.0, 4.0))
 
 
 def test_registered_apart_from_the_faithful_planner():
-    assert PLANNERS['soap'] is SoapPlanner and PLANNERS['soap_fast'] is SoapFastPlanner
+    assert PLANNERS['soap'].factory is SoapPlanner
+    assert PLANNERS['soap_fast'].factory is SoapFastPlanner
     assert SoapFastPlanner.name == 'soap_fast'
 
 
@@ -66,6 +67,7 @@ def mid_overtake():
     return planner, obs
 
 
+@pytest.mark.slow
 def test_is_safe_over_many_states_equals_the_scalar_check(mid_overtake):
     planner, obs = mid_overtake
     world = planner.world
@@ -94,6 +96,7 @@ def test_is_safe_over_many_states_equals_the_scalar_check(mid_overtake):
     assert got.tolist() == want
 
 
+@pytest.mark.slow
 def test_the_children_and_their_verdicts_are_the_faithful_ones(mid_overtake):
     planner, obs = mid_overtake
     fast = SoapFastPlanner()
@@ -107,6 +110,7 @@ def test_the_children_and_their_verdicts_are_the_faithful_ones(mid_overtake):
             assert fast._safe_children(n, snap) == planner._safe_children(n, snap)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('name, mode, seed, steps', [('overtake', 'early', 1001, 45),
                                                      ('overtake', 'several', 1003, 25),
                                                      ('t_intersection', 'early', 1, 400),

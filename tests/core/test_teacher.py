@@ -8,6 +8,7 @@ import json
 from functools import partial
 
 import numpy as np
+import pytest
 import torch
 from policy_checkpoints import TINY_RUN, train_cli
 
@@ -70,6 +71,7 @@ def test_teacher_never_asks_for_an_infeasible_lateral_move():
     assert teacher(parked) == (wanted[0], parked.ego.d_m)
 
 
+@pytest.mark.slow
 def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic():
     make = partial(PadaiEnv, OVERTAKE)
     cfg = PretrainConfig(episodes=2, epochs=25, minibatch=8)
@@ -99,6 +101,7 @@ def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic()
         assert torch.equal(a, b)
 
 
+@pytest.mark.slow
 def test_train_with_a_teacher_clones_first_and_logs_it(tmp_path):
     out = tmp_path / 'kick'
     assert train_cli('--scenario', 'overtake', '--out', str(out), *TINY_RUN, '--width', '16',

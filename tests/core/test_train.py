@@ -2,9 +2,8 @@
 promises, and the checkpoint holds the settings to rebuild the environment."""
 
 import argparse
-import subprocess
-import sys
 
+import pytest
 from policy_checkpoints import TINY_RUN, train_cli
 
 from padai.config import from_plain
@@ -39,10 +38,10 @@ def test_ablation_switches_reach_the_env_config():
 
 
 def test_t_exec_is_one_of_the_paper_values(capsys):
-    proc = subprocess.run([sys.executable, '-m', 'padai.learning.train', '--scenario', 'overtake',
-                           '--total-steps', '10', '--out', 'x', '--t-exec', '0.3'],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2 and 'invalid choice' in proc.stderr
+    with pytest.raises(SystemExit) as exit_:
+        main(['train', '--scenario', 'overtake', '--total-steps', '10', '--out', 'x',
+              '--t-exec', '0.3'])
+    assert exit_.value.code == 2 and 'invalid choice' in capsys.readouterr().err
 
 
 def test_bad_settings_fail_clearly(tmp_path, capsys):
@@ -54,6 +53,7 @@ def test_bad_settings_fail_clearly(tmp_path, capsys):
     assert 'unknown scenario' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_short_training_on_padai_env(tmp_path, capsys):
     out = tmp_path / 'run'
     assert train_cli('--scenario', 't_intersection', '--total-steps', '64', '--out', str(out),

@@ -13,16 +13,12 @@ from types import SimpleNamespace
 import pytest
 from ament_index_python.packages import get_package_share_directory
 from mcap.reader import make_reader
-from ruamel.yaml import YAML
 
 pytestmark = [
-    pytest.mark.ros,
     # lark, which rosidl_parser imports, still uses the sre_* modules Python 3.11 deprecates.
     pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
 ]
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-CONFIG = REPO_ROOT / 'padai_bringup' / 'config'
 EGO_TYPE = 'padai_msgs/msg/EgoState'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
@@ -349,19 +345,11 @@ def test_replay_node_with_a_bad_bag_exits_with_one_line(tmp_path):
                                                   'does not exist)']
 
 
-@pytest.mark.parametrize(('node', 'params_class'), [('record_node', 'RecordParams'),
-                                                    ('replay_node', 'ReplayParams')])
-def test_param_file_holds_exactly_the_dataclass_fields(ros, executor, node, params_class):
-    """Each config/*.param.yaml key is a field and every field is in the file, at its default."""
+@pytest.mark.parametrize('params_class', ['RecordParams', 'ReplayParams'])
+def test_an_empty_array_default_takes_a_string_array(ros, executor, params_class):
+    """(The parameter files themselves: tests/ros/test_param_files.py.)"""
     from padai_ros.node import declare_parameters
-    path = CONFIG / f'{node}.param.yaml'
-    keys = YAML(typ='safe').load(path.read_text())['/**']['ros__parameters']
     cls = getattr(ros.bag, params_class)
-    assert set(keys) == {f.name for f in dataclasses.fields(cls)}
-    loaded = ros.Node(f'bag_test_{node}', cli_args=['--ros-args', '--params-file', str(path)])
-    executor.add_node(loaded)
-    assert declare_parameters(loaded, cls) == cls()
-    # An empty-array default still takes a string array.
     overridden = ros.Node('bag_test_topics', cli_args=['--ros-args', '-p', 'topics:=[/a]'])
     executor.add_node(overridden)
     assert declare_parameters(overridden, cls).topics == ('/a',)

@@ -6,17 +6,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nav_msgs.msg import Path
 
-pytestmark = pytest.mark.ros
-
-convert = pytest.importorskip('padai_ros.convert', reason='needs the ROS workspace')
-from nav_msgs.msg import Path  # noqa: E402
-
-from padai.planners import make_planner  # noqa: E402
-from padai.sim.simulator import Simulator  # noqa: E402
-from padai.world.scenario import load_scenario  # noqa: E402
-from padai_msgs import msg as pm  # noqa: E402
-from padai_ros.convert import BadMessage  # noqa: E402
+from padai.planners import make_planner
+from padai.sim.simulator import Simulator
+from padai.world.scenario import load_scenario
+from padai_msgs import msg as pm
+from padai_ros import convert
+from padai_ros.convert import BadMessage
 
 
 @settings(max_examples=2000, deadline=None)

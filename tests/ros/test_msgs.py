@@ -8,7 +8,6 @@ import pytest
 from rosidl_parser import definition
 
 pytestmark = [
-    pytest.mark.ros,
     # lark, which rosidl_parser imports, still uses the sre_* modules Python 3.11 deprecates.
     pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
 ]

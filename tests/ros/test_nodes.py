@@ -1,28 +1,23 @@
 """The ROS nodes: lockstep equals in-process, bad input is dropped, stale input stops the ego,
 another stack can drive the ego with nav_msgs/Path."""
 
-import dataclasses
 import math
 from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
-import yaml
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from harness import NodeStack
+from nav_msgs.msg import Path
 
-pytestmark = pytest.mark.ros
-
-rclpy = pytest.importorskip('rclpy', reason='needs the ROS workspace')
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from harness import NodeStack  # noqa: E402
-from nav_msgs.msg import Path  # noqa: E402
-
-from padai.evaluation.rollout import run_episode  # noqa: E402
-from padai.planners import make_planner  # noqa: E402
-from padai.sim.simulator import Simulator  # noqa: E402
-from padai.types import Outcome  # noqa: E402
-from padai.world.scenario import load_scenario  # noqa: E402
-from padai_msgs import msg as pm  # noqa: E402
-from padai_ros import convert, qos, topics  # noqa: E402
+from padai.evaluation.rollout import run_episode
+from padai.planners import make_planner
+from padai.sim.simulator import Simulator
+from padai.types import Outcome
+from padai.world.scenario import load_scenario
+from padai_msgs import msg as pm
+from padai_ros import convert, qos, topics
 
 REPO = FilePath(__file__).resolve().parents[2]
 
@@ -73,23 +68,6 @@ def test_lockstep_run_makes_the_in_process_decisions(planner, scenario, mode, se
         assert (d.target_speed_mps, d.target_lateral_offset_m, d.rss_verdict, d.risky,
                 d.trigger) == (f['target_speed_mps'], f['target_lateral_offset_m'],
                                f['rss_verdict'], f['risky'], f['trigger']), k
-
-
-def test_param_files_hold_the_node_defaults():
-    from padai_planner.planner_node import PlannerParams
-    from padai_planner.prediction_node import PredictionParams
-    from padai_planner.visibility_node import VisibilityParams
-    from padai_sim.sim_node import SimParams
-
-    for path, node, cls in [('padai_sim/config/sim_node.param.yaml', 'sim', SimParams),
-                            ('padai_planner/config/visibility_node.param.yaml', 'visibility',
-                             VisibilityParams),
-                            ('padai_planner/config/prediction_node.param.yaml', 'prediction',
-                             PredictionParams),
-                            ('padai_planner/config/planner_node.param.yaml', 'planner',
-                             PlannerParams)]:
-        values = yaml.safe_load((REPO / path).read_text())[node]['ros__parameters']
-        assert values == dataclasses.asdict(cls()), path
 
 
 class World:

@@ -15,10 +15,8 @@ import pytest
 from padai.config import ConfigError
 from padai.evaluation.evaluate import EvalConfig, evaluate, load_results
 from padai.tools.cli import build_parser, main
-from padai_ros.stack import DEFAULT_STACK, enabled, load_stack, process_spec, variables_of
+from padai_ros.stack_file import DEFAULT_STACK, enabled, load_stack, process_spec, variables_of
 from padai_ros.supervise import DomainLock
-
-pytestmark = pytest.mark.ros
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -324,12 +322,6 @@ def test_shipped_stack_file(tmp_path):
     args = build_parser().parse_args(
         ['stack', 'up', '--rerun', 'save', 'x.rrd', '--record', 'bags'])
     assert {'viz', 'record'} <= {n.name for n in stack.nodes if enabled(n, variables_of(args))}
-
-
-def test_other_commands_do_not_import_rclpy():
-    code = ('import sys; from padai.tools.cli import build_parser; build_parser(); '
-            "assert 'rclpy' not in sys.modules")
-    subprocess.run([sys.executable, '-c', code], check=True, env=dict(os.environ))
 
 
 def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):

@@ -1,11 +1,7 @@
 """padai_ros.node.StepInputs: steps complete once, late and repeated messages are dropped, a
 new episode (stamp 0) starts over without mixing in the previous one's tail."""
 
-import pytest
-
-pytestmark = pytest.mark.ros
-
-node = pytest.importorskip('padai_ros.node', reason='needs the ROS workspace')
+from padai_ros import node
 
 
 def feed(inputs, *items):

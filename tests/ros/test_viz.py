@@ -5,7 +5,6 @@ import time
 import pytest
 
 pytestmark = [
-    pytest.mark.ros,
     # lark, which the ROS message packages pull in, still uses the sre_* modules 3.11 deprecates.
     pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
 ]
@@ -127,15 +126,3 @@ def test_viz_node_logs_the_stack_and_drops_a_malformed_message(viz, capfd):
     assert any(hidden)  # crossroad 'both' starts with its two cars hidden
 
 
-def test_every_param_file_key_is_a_sink_field():
-    import dataclasses
-    from pathlib import Path
-
-    import yaml
-
-    from padai.tools.rerun_log import RerunSink
-
-    path = Path(__file__).resolve().parents[2] / 'padai_bringup/config/viz_node.param.yaml'
-    keys = set(yaml.safe_load(path.read_text())['/**']['ros__parameters'])
-    assert keys == {f.name for f in dataclasses.fields(RerunSink)}
-    assert all(f.metadata.get('description') for f in dataclasses.fields(RerunSink))

@@ -23,7 +23,7 @@ import numpy as np
 from padai.decision.polynomial import evaluate, quintic
 from padai.decision.primitives import Primitive
 from padai.decision.rss import Body, check_crossing, check_pair, rss_preset, RssParams
-from padai.decision.trajectory import Trajectory
+from padai.decision.trajectory import stopping_trajectory, Trajectory
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import EgoState, Observation
 from padai.world.road import Polyline
@@ -148,23 +148,20 @@ def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
     """RSS proper response: brake at `decel_mps2` along the route and stop lateral motion
     (the lateral offset settles smoothly within 1.5 s)."""
     ego, path = obs.ego, obs.road.route_path
-    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
-    v0 = ego.v_mps
-    t_stop = v0 / decel_mps2 if decel_mps2 > 0 else math.inf
-    tc = np.minimum(tau, t_stop)
-    v = np.maximum(v0 - decel_mps2 * tau, 0.0)
-    s = ego.s_m + v0 * tc - 0.5 * decel_mps2 * tc ** 2
     heading = float(path.heading(ego.s_m))
-    d_dot = v0 * math.sin(ego.yaw_rad - heading)
+    d_dot = ego.v_mps * math.sin(ego.yaw_rad - heading)
     settle = 1.5
     lat = quintic(ego.d_m, d_dot, 0.0, ego.d_m + 0.5 * d_dot * settle, 0.0, 0.0, settle)
-    tl = np.minimum(tau, settle)
-    d = evaluate(lat, tl)
-    d_rate = np.where(tau < settle, evaluate(lat, tl, 1), 0.0)
-    xy = path.position(s, d)
-    yaw = path.heading(s) + np.arctan2(d_rate, np.maximum(v, 0.5))
-    a = np.where(tau < t_stop, -decel_mps2, 0.0)
-    return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, a)
+
+    def on_route(tau: np.ndarray, s: np.ndarray, v: np.ndarray):
+        tl = np.minimum(tau, settle)
+        d = evaluate(lat, tl)
+        d_rate = np.where(tau < settle, evaluate(lat, tl, 1), 0.0)
+        xy = path.position(s, d)
+        return xy[:, 0], xy[:, 1], path.heading(s) + np.arctan2(d_rate, np.maximum(v, 0.5))
+
+    return stopping_trajectory(obs.t_s, ego.v_mps, decel_mps2, on_route, ego.s_m, horizon_s,
+                               dt_s)
 
 
 class PrimitiveRunner:

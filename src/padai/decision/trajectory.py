@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,35 @@ class Trajectory:
         dyaw = (self.yaw_rad[j] - self.yaw_rad[i] + math.pi) % (2.0 * math.pi) - math.pi
         yaw = (float(self.yaw_rad[i] + dyaw * f) + math.pi) % (2.0 * math.pi) - math.pi
         return lerp(self.x_m), lerp(self.y_m), yaw, lerp(self.v_mps)
+
+
+# Places a stop along a path: (tau [s], arc length s [m], speed v [m/s]) -> (x, y, yaw) arrays.
+Placement = Callable[[np.ndarray, np.ndarray, np.ndarray],
+                     tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def stopping_trajectory(t0_s: float, v0_mps: float, decel_mps2: float, place: Placement,
+                        s0_m: float = 0.0, horizon_s: float = 3.0,
+                        dt_s: float = 0.1) -> Trajectory:
+    """Braking from `v0_mps` at a constant `decel_mps2` (> 0) to a standstill, then standing,
+    sampled every `dt_s` from `t0_s` over `horizon_s`: the RSS proper response of the safety
+    mechanism and the ROS planner node's stop. (The simulator's in-lane brake is no trajectory:
+    it integrates one step itself, `Simulator._move_ego`.)
+
+    The speed is v = max(v0 - decel tau, 0) and the arc length s = s0 + v0 tau - decel tau^2 / 2
+    (held from the stop on), at the times tau after `t0_s`; `place(tau, s, v)` turns them into
+    poses (x, y, yaw): a straight line along the heading, or the route with a settling lateral
+    offset.
+    """
+    if not decel_mps2 > 0.0:
+        raise ValueError(f'stopping_trajectory: expected a deceleration > 0, got {decel_mps2}')
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    t_stop = v0_mps / decel_mps2
+    tc = np.minimum(tau, t_stop)
+    s = s0_m + v0_mps * tc - 0.5 * decel_mps2 * tc ** 2
+    v = np.maximum(v0_mps - decel_mps2 * tau, 0.0)
+    x, y, yaw = place(tau, s, v)
+    return Trajectory(t0_s + tau, x, y, yaw, v, np.where(tau < t_stop, -decel_mps2, 0.0))
 
 
 def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,

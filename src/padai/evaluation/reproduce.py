@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from padai.evaluation.evaluate import EvalConfig, evaluate, load_results
-from padai.world.scenario import list_scenarios
+from padai.world.scenario import SCENARIO_DIR
 
 SPEED_TOL_MPS = 1e-9
 EXACT_KEYS = ('mode', 'seed', 'outcome', 'reason', 'steps', 'refused_steps')
@@ -31,13 +31,25 @@ class Comparison:
     differences: tuple[str, ...]  # one line per differing episode field, empty when equal
 
 
+def recorded_scenario(results: dict) -> str:
+    """The scenario file that made `results`: the recorded path where it exists, else the
+    shipped file at the same place under a `scenarios/` folder (the recorded path may be
+    another checkout's: `.../scenarios/v2/crossroad.yaml` is the shipped `v2/crossroad`)."""
+    path = Path(results['scenario_file'])
+    if path.is_file():
+        return str(path)
+    parts = path.parts
+    if 'scenarios' in parts:
+        tail = Path(*parts[len(parts) - parts[::-1].index('scenarios'):])
+        if (SCENARIO_DIR / tail).is_file():
+            return str(SCENARIO_DIR / tail)
+    raise ValueError(f'{results["scenario_file"]}: no such scenario file here')
+
+
 def recorded_config(results: dict, workers: int = 1) -> EvalConfig:
-    """The evaluation that made `results`: a shipped scenario by its name (the recorded file
-    path may be another checkout's), any other by its file."""
-    name = results['scenario']
-    scenario = name if name in list_scenarios() else results['scenario_file']
-    return EvalConfig(scenario, results['planner'], results['checkpoint'], results['episodes'],
-                      results['seed'], workers)
+    """The evaluation that made `results`."""
+    return EvalConfig(recorded_scenario(results), results['planner'], results['checkpoint'],
+                      results['episodes'], results['seed'], workers)
 
 
 def compare_runs(recorded: list[dict], rerun: list[dict]) -> list[str]:

@@ -232,6 +232,8 @@ def evaluate_teacher(config: EnvConfig, teacher: str, episodes: int, seed: int
     from padai.evaluation.evaluate import episode_jobs
     from padai.evaluation.rollout import mean_speed
 
+    if teacher not in TEACHERS:
+        raise ValueError(f'teacher: unknown {teacher!r} (known: {", ".join(TEACHERS)})')
     env, policy = PadaiEnv(config), TEACHERS[teacher]()
     outcomes, speeds = [], []
     for _, mode, sim_seed in episode_jobs(env.scenario.mode_names, episodes, seed):
@@ -249,25 +251,3 @@ def evaluate_teacher(config: EnvConfig, teacher: str, episodes: int, seed: int
             'collision_rate': outcomes.count('collision') / n,
             'timeout_rate': outcomes.count('timeout') / n,
             'mean_speed_mps': float(np.mean(speeds)) if speeds else None}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m padai.learning.teacher --scenario overtake --episodes 100 --seed 1000`: the
-    teacher alone on the evaluation episodes (the reference for what cloning starts from)."""
-    import argparse
-    import json
-
-    p = argparse.ArgumentParser(prog='python -m padai.learning.teacher', description=main.__doc__)
-    p.add_argument('--scenario', default='overtake')
-    p.add_argument('--teacher', default='overtake', choices=sorted(TEACHERS))
-    p.add_argument('--episodes', type=int, default=100)
-    p.add_argument('--seed', type=int, default=1000)
-    args = p.parse_args(argv)
-    result = evaluate_teacher(EnvConfig(scenario=args.scenario), args.teacher, args.episodes,
-                              args.seed)
-    print(json.dumps(result, indent=2))
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())

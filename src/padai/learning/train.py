@@ -15,14 +15,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
 
 from padai.config import ConfigError
+from padai.options import field_option, given
 
 T_EXEC_CHOICES_S = (0.1, 0.5, 1.0, 2.0)  # the paper's T_exec ablation (Sec. IV-D)
+
+# The dataclasses whose fields the options set (their defaults are the options').
+_PPO = 'padai.learning.ppo:PPOConfig'
+_ENV = 'padai.decision.policy_io:EnvConfig'
+_PRETRAIN = 'padai.learning.teacher:PretrainConfig'
 
 # Options that set a PPOConfig field: (flag, field, type, help).
 PPO_OPTIONS = (
@@ -40,69 +45,73 @@ PPO_OPTIONS = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of `padai train` (shared by `padai train` and
-    `python -m padai.learning.train`)."""
+    """The options of `padai train`."""
     p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
     p.add_argument('--total-steps', type=int, required=True, help='environment steps (decisions)')
     p.add_argument('--out', type=Path, required=True, help='output folder, e.g. runs/NAME')
     p.add_argument('--resume', type=Path, default=None, help='checkpoint to continue from')
-    # Left out: PPOConfig's default (the dest is the field name).
+    # Left out, an option keeps its dataclass field's default (the dest is the field's name);
+    # a switch sets its field to the opposite of that default.
     for flag, dest, kind, text in PPO_OPTIONS:
-        p.add_argument(flag, dest=dest, type=kind, default=None, help=text)
-    p.add_argument('--norm-obs', action='store_true', help='running observation normalisation')
-    p.add_argument('--sync', action='store_true', help='environments in this process')
-    p.add_argument('--no-tensorboard', action='store_true', help='CSV scalars only')
+        field_option(p, flag, dest=dest, type=kind, help=text, owner=f'{_PPO}.{dest}')
+    _switch(p, '--norm-obs', 'norm_obs', True, 'running observation normalisation')
+    _switch(p, '--sync', 'async_envs', False, 'environments in this process')
+    _switch(p, '--no-tensorboard', 'tensorboard', False, 'CSV scalars only')
     p.add_argument('--threads', type=int, default=1, help='torch threads of the learner')
-    p.add_argument('--width', type=int, default=None, help='encoder width (PolicyConfig)')
-    p.add_argument('--modes', nargs='+', default=None, help='train on these modes only')
-    p.add_argument('--curriculum-start-bias', type=float, default=None,
-                   help='arrival bias of hidden agents towards the ego, falling to 0')
-    p.add_argument('--curriculum-episodes', type=int, default=None,
-                   help='episodes (per environment) over which the bias falls to 0')
-    p.add_argument('--time-cost', type=float, default=None,
-                   help='reward cost per second of driving (RewardConfig.time_cost_per_s)')
+    field_option(p, '--width', type=int, help='encoder width',
+                 owner='padai.model.policy:PolicyConfig.width')
+    p.add_argument('--modes', nargs='+', default=None, help='train on these modes only '
+                   "(default: all of the scenario's)")
+    field_option(p, '--curriculum-start-bias', type=float, owner=f'{_ENV}.curriculum_start_bias',
+                 help='arrival bias of hidden agents towards the ego, falling to 0')
+    field_option(p, '--curriculum-episodes', type=int, owner=f'{_ENV}.curriculum_episodes',
+                 help='episodes (per environment) over which the bias falls to 0')
+    field_option(p, '--time-cost', dest='time_cost_per_s', metavar='TIME_COST', type=float,
+                 owner='padai.decision.policy_io:RewardConfig.time_cost_per_s',
+                 help='reward cost per second of driving')
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
                    help='behaviour-clone this teacher before PPO (known: overtake)')
-    t.add_argument('--teacher-episodes', type=int, default=None,
-                   help='demonstration episodes (PretrainConfig.episodes)')
-    t.add_argument('--teacher-epochs', type=int, default=None,
-                   help='passes over the demonstrations (PretrainConfig.epochs)')
+    field_option(t, '--teacher-episodes', type=int,
+                 help='demonstration episodes', owner=f'{_PRETRAIN}.episodes')
+    field_option(t, '--teacher-epochs', type=int,
+                 help='passes over the demonstrations', owner=f'{_PRETRAIN}.epochs')
     g = p.add_argument_group('ablations (paper Sec. IV-D)')
-    g.add_argument('--no-visible-region', action='store_true',
-                   help='drop the visible-region polylines from the observation')
-    g.add_argument('--grid', action='store_true',
-                   help='grid observation and CNN encoder instead of vectors and VectorNet')
-    g.add_argument('--t-exec', type=float, default=None, choices=T_EXEC_CHOICES_S,
-                   help="primitive execution time per decision [s] (default: EnvConfig's)")
-    g.add_argument('--no-safety', action='store_true', help='no safety interaction mechanism')
+    _switch(g, '--no-visible-region', 'use_visible_region', False,
+            'drop the visible-region polylines from the observation')
+    _switch(g, '--grid', 'representation', 'grid',
+            'grid observation and CNN encoder instead of vectors and VectorNet')
+    field_option(g, '--t-exec', dest='t_exec_s', type=float, choices=T_EXEC_CHOICES_S,
+                 owner=f'{_ENV}.t_exec_s', help='primitive execution time per decision [s]')
+    _switch(g, '--no-safety', 'use_safety', False, 'no safety interaction mechanism')
+
+
+def _switch(p, flag: str, field: str, value, text: str) -> None:
+    """A flag that sets the dataclass field `field` to `value`; left out, None (`given` leaves
+    it out and the field keeps its default)."""
+    p.add_argument(flag, dest=field, action='store_const', const=value, default=None, help=text)
 
 
 def env_config(args: argparse.Namespace):
-    """EnvConfig (with its ObservationConfig) from the options."""
+    """EnvConfig (with its ObservationConfig and RewardConfig) from the options."""
     from padai.decision.policy_io import EnvConfig
 
     base = EnvConfig()
-    obs = replace(base.observation, representation='grid' if args.grid else 'vector',
-                  use_visible_region=not args.no_visible_region)
-    given = {'t_exec_s': args.t_exec, 'curriculum_start_bias': args.curriculum_start_bias,
-             'curriculum_episodes': args.curriculum_episodes}
-    reward = base.reward
-    if args.time_cost is not None:
-        reward = replace(reward, time_cost_per_s=args.time_cost)
-    return replace(base, scenario=args.scenario, modes=tuple(args.modes or ()),
-                   use_safety=not args.no_safety, observation=obs, reward=reward,
-                   **{k: v for k, v in given.items() if v is not None})
+    obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
+    reward = replace(base.reward, **given(args, 'time_cost_per_s'))
+    modes = {} if args.modes is None else {'modes': tuple(args.modes)}
+    return replace(base, scenario=args.scenario, observation=obs, reward=reward, **modes,
+                   **given(args, 't_exec_s', 'use_safety', 'curriculum_start_bias',
+                           'curriculum_episodes'))
 
 
 def ppo_config(args: argparse.Namespace):
     """PPOConfig from the options."""
     from padai.learning.ppo import PPOConfig
 
-    given = {dest: getattr(args, dest) for _, dest, _, _ in PPO_OPTIONS}
-    return PPOConfig(total_steps=args.total_steps, norm_obs=args.norm_obs,
-                     async_envs=not args.sync, tensorboard=not args.no_tensorboard,
-                     **{k: v for k, v in given.items() if v is not None})
+    return PPOConfig(total_steps=args.total_steps,
+                     **given(args, *(dest for _, dest, _, _ in PPO_OPTIONS), 'norm_obs',
+                             'async_envs', 'tensorboard'))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -134,9 +143,8 @@ def run(args: argparse.Namespace) -> int:
     if args.teacher is not None:
         from padai.learning.teacher import kickstart, PretrainConfig
 
-        given = {'episodes': args.teacher_episodes, 'epochs': args.teacher_epochs}
-        pre = PretrainConfig(teacher=args.teacher,
-                             **{k: v for k, v in given.items() if v is not None})
+        pre = PretrainConfig(teacher=args.teacher, **given(args, episodes='teacher_episodes',
+                                                               epochs='teacher_epochs'))
         pretrain = partial(kickstart, make_env=partial(PadaiEnv, env_cfg), config=pre,
                            seed=cfg.seed, gamma=cfg.gamma)
     settings = {'env': to_plain(env_cfg), 'ppo': to_plain(asdict(cfg)),
@@ -171,19 +179,3 @@ def run(args: argparse.Namespace) -> int:
           f'{result.scalars_csv}, {result.curve_png}'
           + ('' if result.best_checkpoint is None else f', {result.best_checkpoint}'))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m padai.learning.train ...`: the same as `padai train ...`."""
-    parser = argparse.ArgumentParser(prog='padai train', description=__doc__.split('\n')[0])
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except (ConfigError, ValueError) as err:
-        print(f'padai train: error: {err}', file=sys.stderr)
-        return 2
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -1,4 +1,15 @@
-"""Planners behind one interface: `reset(scenario)`, `plan(observation) -> Trajectory`."""
+"""Planners behind one interface: `reset(scenario)`, `plan(observation) -> Trajectory`.
+
+`PLANNERS` registers each under its name (`--planner` of the command line, the planner node's
+`planner` parameter) with how to build it: its factory, a one-line description, whether it
+takes learned weights (a checkpoint) and whether it needs them. The command line's and the
+node's lists of planners, and their checks, are made from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
@@ -8,31 +19,68 @@ from padai.planners.rsa import RsaPlanner
 from padai.planners.soap import SoapPlanner
 from padai.planners.soap_fast import SoapFastPlanner
 
-PLANNERS = {'constant_speed': ConstantSpeedPlanner, 'emp': EmPlanner, 'padai': PadaiPlanner,
-            'rsa': RsaPlanner, 'soap': SoapPlanner, 'soap_fast': SoapFastPlanner}
+
+@dataclass(frozen=True)
+class Registered:
+    """A registered planner."""
+
+    factory: Callable[..., Planner]
+    """Builds it: `factory()`, or `factory(checkpoint=path)` for one that takes a checkpoint."""
+    description: str
+    """What it is, in a few words."""
+    takes_checkpoint: bool = False
+    """It takes learned weights (`checkpoint=`)."""
+    needs_checkpoint: bool = False
+    """It cannot be built without them."""
+
+    def __post_init__(self):
+        if self.needs_checkpoint and not self.takes_checkpoint:
+            raise ValueError('Registered: a planner that needs a checkpoint must take one')
+
+
+PLANNERS: dict[str, Registered] = {
+    'constant_speed': Registered(ConstantSpeedPlanner, 'constant speed, blind to occlusion '
+                                 '(overtakes a slow vehicle it sees)'),
+    'emp': Registered(EmPlanner, "EM planner baseline, after Apollo's (Fan et al. 2018)"),
+    'padai': Registered(PadaiPlanner, 'the trained Pad-AI policy under the safety mechanism',
+                        takes_checkpoint=True, needs_checkpoint=True),
+    'rsa': Registered(RsaPlanner, 'reachable-state analysis, safe by design and '
+                       'conservative'),
+    'soap': Registered(SoapPlanner, 'safe occlusion-aware planning with active perception '
+                       '(Zhang & Fisac 2021)'),
+    'soap_fast': Registered(SoapFastPlanner, "soap's decisions with vectorised geometry"),
+}
+
+
+def registered(name: str, checkpoint: str | None = None) -> Registered:
+    """The registration of the planner called `name`; ValueError for an unknown name (naming the
+    known ones) or a checkpoint given to a planner that takes none."""
+    if name not in PLANNERS:
+        raise ValueError(f'unknown planner {name!r} (known: {", ".join(PLANNERS)})')
+    planner = PLANNERS[name]
+    if checkpoint is not None and not planner.takes_checkpoint:
+        raise ValueError(f'planner {name!r} takes no checkpoint (got {str(checkpoint)!r})')
+    return planner
+
+
+def describe_planners() -> str:
+    """Every registered planner with its description, for help texts."""
+    return '; '.join(f'{name}: {r.description}' for name, r in PLANNERS.items())
 
 
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:
     """A planner by its registered name.
 
-    `checkpoint` (a path to learned weights) is passed as `checkpoint=` to a factory that has
-    that argument; it is refused by one that has not, and required where it has no default.
+    `checkpoint` (a path to learned weights) is passed as `checkpoint=` to a planner that takes
+    one; it is refused by one that does not, and required by one that needs it.
     """
-    import inspect
-
-    if name not in PLANNERS:
-        raise ValueError(f'unknown planner {name!r} (known: {", ".join(PLANNERS)})')
-    factory = PLANNERS[name]
-    arg = inspect.signature(factory).parameters.get('checkpoint')
-    if arg is None:
-        if checkpoint is not None:
-            raise ValueError(f'planner {name!r} takes no checkpoint (got {str(checkpoint)!r})')
-        return factory()
-    if checkpoint is None:
-        if arg.default is inspect.Parameter.empty:
-            raise ValueError(f'planner {name!r} needs a checkpoint (--checkpoint PATH)')
-        return factory()
-    return factory(checkpoint=checkpoint)
+    planner = registered(name, checkpoint)
+    if checkpoint is not None:
+        return planner.factory(checkpoint=checkpoint)
+    if planner.needs_checkpoint:
+        raise ValueError(f'planner {name!r} needs a checkpoint (--checkpoint PATH)')
+    return planner.factory()
 
 
-__all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'make_planner']
+__all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'Registered', 'describe_planners',
+           'make_planner', 'registered']

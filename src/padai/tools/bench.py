@@ -1,7 +1,7 @@
 """`make bench`: simulator throughput, visibility latency, planning time and evaluation
 throughput, pinned to one core.
 
-    python -m padai.tools.bench [--episodes N] [--eval-episodes M]
+    padai bench [--episodes N] [--eval-episodes M] [--ros-ticks T] [--padai-checkpoint PATH]
 
 Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
 visibility and observation for every step); the constant-speed planner that feeds it is timed
@@ -175,17 +175,8 @@ def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
     print('target: p99 < 30 ms')
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--episodes', type=int, default=10, help='episodes per mode')
-    parser.add_argument('--eval-episodes', type=int, default=2,
-                        help='episodes per mode for the planner timings')
-    parser.add_argument('--ros-ticks', type=int, default=1000,
-                        help='ticks of the ROS real-time latency run (0: skip it)')
-    parser.add_argument('--padai-checkpoint', default=None,
-                        help='policy of the padai planner timings (default: the shipped ones)')
-    args = parser.parse_args(argv)
+def run(args: argparse.Namespace) -> int:
+    """`padai bench`: every part above, in order (the options are `padai bench`'s)."""
     cores = None
     if hasattr(os, 'sched_setaffinity'):
         cores = os.sched_getaffinity(0)
@@ -212,7 +203,3 @@ def main(argv: list[str] | None = None) -> int:
     if args.ros_ticks > 0:
         bench_ros_realtime(args.ros_ticks, cores)
     return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())

@@ -1,4 +1,5 @@
-"""The `padai` command line: scenarios, render, simulate, demo, eval, report, rerun, stack, ..."""
+"""The `padai` command line: scenarios, render, simulate, eval, report, train, bench, rerun,
+stack, ... One subcommand per job; the modules behind them have no command lines of their own."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 
 from padai.config import ConfigError
 from padai.tools import rerun_log
+from padai.options import defer, field_option, given, seeds_text
 
 
 def _scenario_and_mode(name: str, mode: str | None):
@@ -62,20 +64,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    from padai.tools.demo import run_demo
-
-    for planner in args.planner.split(','):
-        run_demo(episodes_per_mode=args.episodes, out_dir=args.out, planner_name=planner)
-        print()
-    return 0
-
-
 def cmd_eval(args: argparse.Namespace) -> int:
     from padai.evaluation.evaluate import EvalConfig, evaluate, format_summary, write_results
 
-    results = evaluate(EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes,
-                                  args.seed, args.workers))
+    results = evaluate(EvalConfig(args.scenario, args.planner,
+                                  **given(args, 'checkpoint', 'episodes', 'seed', 'workers')))
     print(format_summary(results))
     if args.json is not None:
         print(f'wrote {write_results(results, args.json)}')
@@ -110,18 +103,31 @@ def cmd_train(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def cmd_teacher(args: argparse.Namespace) -> int:
+    import json
+
+    from padai.decision.policy_io import EnvConfig
+    from padai.learning.teacher import evaluate_teacher
+
+    result = evaluate_teacher(EnvConfig(scenario=args.scenario), args.teacher, args.episodes,
+                              args.seed)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def cmd_collect_prediction_data(args: argparse.Namespace) -> int:
     from padai.learning.prediction_data import collect_dataset, CollectionConfig, parse_seeds
     from padai.learning.predictor_training import command_line
     from padai.prediction.features import PredictionDataConfig
 
-    cfg = CollectionConfig(tuple(args.scenarios.split(',')), tuple(args.planners.split(',')),
-                           parse_seeds(args.train_seeds), parse_seeds(args.heldout_seeds),
-                           PredictionDataConfig(step_stride=args.stride))
+    names = {k: tuple(v.split(',')) for k, v in given(args, 'scenarios', 'planners').items()}
+    seeds = {k: parse_seeds(v) for k, v in given(args, 'train_seeds', 'heldout_seeds').items()}
+    cfg = CollectionConfig(**names, **seeds,
+                           data=PredictionDataConfig(**given(args, step_stride='stride')))
     meta = collect_dataset(args.out, cfg, command_line())
     for split, info in meta['splits'].items():
-        print(f'{split}: {info["samples"]} samples from seeds {args.__dict__[split + "_seeds"]} '
-              f'({info["wall_s"]} s)')
+        print(f'{split}: {info["samples"]} samples from seeds '
+              f'{seeds_text(getattr(cfg, split + "_seeds"))} ({info["wall_s"]} s)')
     print(f'wrote {args.out}')
     return 0
 
@@ -133,8 +139,7 @@ def cmd_train_predictor(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    run_training(args.data, args.out, TrainConfig(epochs=args.epochs, seed=args.seed,
-                                                  max_samples=args.max_samples),
+    run_training(args.data, args.out, TrainConfig(**given(args, 'epochs', 'seed', 'max_samples')),
                  init=args.init, command=command_line(), timing_episodes=args.timing_episodes)
     return 0
 
@@ -149,10 +154,39 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from padai.tools.bench import run
+
+    return run(args)
+
+
 def cmd_stack_up(args: argparse.Namespace) -> int:
     from padai_ros.stack import up  # imports rclpy: only for this command
 
     return up(args)
+
+
+def planner_option(p: argparse.ArgumentParser, checked: bool = False, **kwargs) -> None:
+    """--planner, its help listing the registered planners (read when the help is printed);
+    `checked`: an unregistered name is a usage error (else `make_planner` refuses it)."""
+    def planners() -> str:
+        from padai.planners import describe_planners
+
+        return describe_planners()
+
+    def registered(name: str) -> str:
+        from padai.planners import registered
+
+        try:
+            registered(name)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+        return name
+
+    default = 'default: %(default)s' if 'default' in kwargs else 'required'
+    defer(p.add_argument('--planner', type=registered if checked else None,
+                         help=f'a registered planner ({default}): %(planners)s', **kwargs),
+          'planners', planners)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
         p.add_argument('--mode', default=None, help='mode (default: drawn from the seed)')
         p.add_argument('--seed', type=int, default=0)
-        p.add_argument('--planner', default='constant_speed')
+        planner_option(p, default='constant_speed')
 
     p = sub.add_parser('render', help='draw a top-down picture of a scene')
     episode_args(p)
@@ -177,21 +211,17 @@ def build_parser() -> argparse.ArgumentParser:
     episode_args(p)
     p.set_defaults(fn=cmd_simulate)
 
-    p = sub.add_parser('demo', help='every scenario and mode: outcome table and pictures')
-    p.add_argument('--episodes', type=int, default=25, help='episodes per mode')
-    p.add_argument('--out', type=Path, default=Path('out/demo'))
-    p.add_argument('--planner', default='constant_speed,padai',
-                   help='comma-separated planners; padai runs where a policy is shipped')
-    p.set_defaults(fn=cmd_demo)
-
     p = sub.add_parser('eval', help='closed-loop evaluation of a planner; metrics as JSON')
     p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
-    p.add_argument('--planner', required=True)
-    p.add_argument('--checkpoint', default=None, help='learned weights, for planners that take '
-                   'them')
-    p.add_argument('--episodes', type=int, default=100, help='episodes, modes cycled evenly')
-    p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
-    p.add_argument('--workers', type=int, default=1, help='parallel processes')
+    planner_option(p, required=True)
+    config = 'padai.evaluation.evaluate:EvalConfig'  # where these options' defaults live
+    field_option(p, '--checkpoint', owner=f'{config}.checkpoint',
+                 help='learned weights, for planners that take them')
+    field_option(p, '--episodes', type=int, owner=f'{config}.episodes',
+                 help='episodes, modes cycled evenly')
+    field_option(p, '--seed', type=int, owner=f'{config}.seed',
+                 help='base seed: episode i runs seed + i')
+    field_option(p, '--workers', type=int, owner=f'{config}.workers', help='parallel processes')
     p.add_argument('--json', type=Path, default=None, help='write the results here')
     p.set_defaults(fn=cmd_eval)
 
@@ -214,15 +244,27 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(p)
     p.set_defaults(fn=cmd_train)
 
+    p = sub.add_parser('teacher', help='the scripted teacher of `padai train --teacher` alone '
+                       "on padai eval's episodes: outcome rates and mean speed as JSON")
+    p.add_argument('--scenario', default='overtake', help='shipped name or path to a YAML file')
+    p.add_argument('--teacher', default='overtake', help='the teacher (known: overtake)')
+    p.add_argument('--episodes', type=int, default=100, help='episodes, modes cycled evenly')
+    p.add_argument('--seed', type=int, default=1000, help='base seed: episode i runs seed + i')
+    p.set_defaults(fn=cmd_teacher)
+
     p = sub.add_parser('collect-prediction-data', help='auto-labelled agent histories and '
                        'futures for the learned predictor (train and held-out splits)')
     p.add_argument('--out', type=Path, required=True, help='directory for the split files')
-    p.add_argument('--train-seeds', default='0:45', help="seeds, e.g. '0:45' or '1,2,5'")
-    p.add_argument('--heldout-seeds', default='10000:10015', help='seeds never trained on')
-    p.add_argument('--scenarios', default='overtake,t_intersection,crossroad')
-    p.add_argument('--planners', default='constant_speed,rsa,emp', help='ego planners, each runs '
-                   'every episode')
-    p.add_argument('--stride', type=int, default=3, help='take samples every N steps')
+    config = 'padai.learning.prediction_data:CollectionConfig'
+    field_option(p, '--train-seeds', owner=f'{config}.train_seeds', show=seeds_text,
+                 help="seeds, e.g. '0:45' or '1,2,5'")
+    field_option(p, '--heldout-seeds', owner=f'{config}.heldout_seeds', show=seeds_text,
+                 help='seeds never trained on')
+    field_option(p, '--scenarios', owner=f'{config}.scenarios', help='comma-separated scenarios')
+    field_option(p, '--planners', owner=f'{config}.planners',
+                 help='ego planners, each runs every episode')
+    field_option(p, '--stride', type=int, help='take samples every N steps',
+                 owner='padai.prediction.features:PredictionDataConfig.step_stride')
     p.set_defaults(fn=cmd_collect_prediction_data)
 
     p = sub.add_parser('train-predictor', help='train the learned short-term predictor; '
@@ -230,10 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--data', type=Path, required=True, help='written by '
                    'collect-prediction-data')
     p.add_argument('--out', type=Path, default=Path('models/predictor.pt'))
-    p.add_argument('--epochs', type=int, default=12)
-    p.add_argument('--seed', type=int, default=0)
+    config = 'padai.learning.predictor_training:TrainConfig'
+    field_option(p, '--epochs', type=int, owner=f'{config}.epochs',
+                 help='passes over the training split')
+    field_option(p, '--seed', type=int, owner=f'{config}.seed',
+                 help='seed of initialisation, shuffling and context dropout')
     p.add_argument('--init', type=Path, default=None, help='fine-tune this checkpoint')
-    p.add_argument('--max-samples', type=int, default=0, help='train on the first N only')
+    field_option(p, '--max-samples', type=int, owner=f'{config}.max_samples',
+                 help='train on the first N only (0: all)')
     p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
     p.add_argument('--timing-episodes', type=int, default=1, help='episodes a mode to time '
                    'predict calls on (0: skip)')
@@ -247,6 +293,17 @@ def build_parser() -> argparse.ArgumentParser:
                    'planner looks)')
     p.set_defaults(fn=cmd_export)
 
+    p = sub.add_parser('bench', help='simulator, visibility, planner, evaluation and ROS stack '
+                       'timings, pinned to one core (make bench)')
+    p.add_argument('--episodes', type=int, default=10, help='episodes per mode')
+    p.add_argument('--eval-episodes', type=int, default=2,
+                   help='episodes per mode for the planner timings')
+    p.add_argument('--ros-ticks', type=int, default=1000,
+                   help='ticks of the ROS real-time latency run (0: skip it)')
+    p.add_argument('--padai-checkpoint', default=None,
+                   help='policy of the padai planner timings (default: the shipped ones)')
+    p.set_defaults(fn=cmd_bench)
+
     p = sub.add_parser('rerun', help='log one episode to Rerun (a viewer or an .rrd file)')
     rerun_log.add_arguments(p)
     p.set_defaults(fn=rerun_log.cmd_rerun)
@@ -258,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scenario', default='crossroad', help='shipped name or path to a YAML file')
     p.add_argument('--mode', default=None, help='run this mode only (default: cycle the modes)')
     p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
-    p.add_argument('--planner', default='padai', help='constant_speed, emp, rsa or padai')
+    planner_option(p, checked=True, default='padai')
     p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
     p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
     step = p.add_mutually_exclusive_group()

@@ -469,16 +469,3 @@ def cmd_rerun(args) -> int:
     print(f'{record.scenario} {record.mode} seed {record.seed}: {record.outcome.name} after '
           f'{record.steps[-1].t_s:.1f} s' + (f'; wrote {sink.path}' if args.save else ''))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m padai.tools.rerun_log ...`: the same as `padai rerun ...`."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog='padai rerun', description=cmd_rerun.__doc__)
-    add_arguments(p)
-    return cmd_rerun(p.parse_args(argv))
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
