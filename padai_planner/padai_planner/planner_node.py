@@ -28,7 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from padai.decision.rss import rss_preset
 from padai.decision.safety import SafetyConfig
 from padai.decision.trajectory import Trajectory
-from padai.planners import describe_planners, make_planner, registered
+from padai.planners import describe_planners, make_planner, registered, sees_ground_truth
 from padai.planners.base import summarize
 from padai.planners.padai_planner import PadaiPlanner
 from padai.prediction.predictor import GivenPredictor
@@ -84,6 +84,9 @@ class PlannerNode(Node):
         super().__init__('planner', **node_options)
         self.p = declare_parameters(self, PlannerParams)
         registered(self.p.planner, self.p.checkpoint or None)  # a bad name: ValueError now
+        if sees_ground_truth(self.p.planner):
+            raise ValueError(f'planner {self.p.planner!r} plans from the ground truth of '
+                             f'the simulator: it runs in-process only (padai eval), not on topics')
         self.given = None
         self.planners: dict[str, object] = {}  # by scenario (padai: its checkpoint)
         self.planner = None

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from padai.world.road import RoadMap
+    from padai.world.road import Polyline, RoadMap
     from padai.world.scenario import Scenario
 
-__all__ = ['EgoState', 'ObservedAgent', 'Observation', 'Outcome']
+__all__ = ['EgoState', 'GroundTruth', 'ObservedAgent', 'Observation', 'Outcome']
 
 
 class Outcome(enum.IntEnum):
@@ -72,3 +72,19 @@ class Observation:
     agents: tuple[ObservedAgent, ...]
     road: RoadMap
     scenario: Scenario
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The whole world at one step, hidden agents included, for the full-information reference
+    planner only (`padai.planners.oracle`): `world` is an `Observation` whose agents are every
+    agent on the road with its true history and whose visible region is the sensor's whole
+    range; `perceived` is what the ego sees. Only the simulator makes one; the planners behind
+    the `Planner` interface are never given one (`padai.evaluation.rollout`)."""
+
+    perceived: Observation
+    world: Observation
+    routes: dict[int, tuple[Polyline, float, list[float]]]
+    """Every agent's route, arc length on it [m] and speed profile along it (per vertex of the
+    route, `padai.world.traffic.curve_speed_profile`), by agent id."""
+

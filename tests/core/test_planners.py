@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from padai.evaluation.rollout import run_episode
-from padai.planners import make_planner, PLANNERS
+from padai.planners import make_planner, PLANNERS, sees_ground_truth
 from padai.sim.simulator import Simulator
 from padai.types import Outcome
 from padai.world.scenario import load_scenario
@@ -27,7 +27,9 @@ def hidden_agent_cases():
     """(scenario, mode with hidden agents, planner) for every planner; slow: SOAP's searches
     behind the truck, and the padai planner (its `checkpoint` is exported to ONNX first)."""
     for name, mode in (('crossroad', 'both'), ('overtake', 'early'), ('t_intersection', 'late')):
-        for planner in sorted(PLANNERS):
+        # Every planner but the full-information reference, which is handed the ground truth
+        # by construction (tests/core/test_benchmark_v2.py proves it is the only one).
+        for planner in sorted(n for n in PLANNERS if not sees_ground_truth(n)):
             slow = planner == 'padai' or (name == 'overtake' and planner.startswith('soap'))
             yield pytest.param(name, mode, planner, marks=[pytest.mark.slow] if slow else [])
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from padai.planners.base import Planner
+from padai.planners.oracle import GroundTruthPlanner
 from padai.sim.simulator import EpisodeRecord, Simulator
 from padai.types import Outcome
 
@@ -19,16 +20,17 @@ def run_episode(sim: Simulator, planner: Planner, mode: str | None, seed: int,
                 plan_times: list[float] | None = None) -> EpisodeRecord:
     """Run one episode to its end (or to simulation time `until_s`); returns its record.
 
-    If `plan_times` is given, the wall time of each `planner.plan` call [s] is appended to it.
+    If `plan_times` is given, the wall time of each `planner.plan` call [s] is appended to it
+    (for the full-information reference, `planners.oracle`, the ground truth's making too).
     """
     planner.reset(sim.scenario)
     obs = sim.reset(mode, seed)
+    # Only the full-information reference is handed the ground truth (planners.oracle).
+    truth = isinstance(planner, GroundTruthPlanner)
     while until_s is None or obs.t_s < until_s - 1e-9:
-        if plan_times is None:
-            traj = planner.plan(obs)
-        else:
-            t0 = time.perf_counter()
-            traj = planner.plan(obs)
+        t0 = time.perf_counter()
+        traj = planner.plan_from_truth(sim.ground_truth(obs)) if truth else planner.plan(obs)
+        if plan_times is not None:
             plan_times.append(time.perf_counter() - t0)
         res = sim.step(traj)
         obs = res.observation

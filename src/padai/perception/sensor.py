@@ -86,20 +86,30 @@ class Perception:
         self._histories: dict[int, deque] = {}
         self._last_seen: dict[int, tuple[float, str, np.ndarray, float]] = {}
 
+    def region(self, origin: np.ndarray, footprints: np.ndarray) -> np.ndarray:
+        """The visible region [K, 2] from the sensor at `origin` [2], with the buildings and
+        the vehicles of `footprints` [N, 4, 2] as occluders."""
+        edges = self.building_edges
+        boxes = self.building_boxes
+        if len(footprints):
+            edges = np.concatenate([edges, occluder_edges(footprints)])
+            boxes = np.concatenate(
+                [boxes, np.stack([footprints.min(axis=1), footprints.max(axis=1)], axis=1)])
+        # Overlapping occluders need the (costlier) search for crossing edges; they are rare.
+        overlap = boxes_overlap(boxes[:, 0], boxes[:, 1])
+        return visible_region(origin, self.range_m, edges, self.config.arc_tolerance_m,
+                              overlap)
+
+    def sees(self, region: np.ndarray, origin: np.ndarray, footprints: np.ndarray
+             ) -> np.ndarray:
+        """Which of `footprints` [N, 4, 2] are (partly) inside `region` [N] bool."""
+        return observed_mask(region, footprints, origin, self.range_m)
+
     def update(self, t_s: float, origin: np.ndarray, world: WorldAgents) -> Percept:
         """Perceive the world at time t_s from the sensor at `origin` [2]."""
         foot = world.footprints
-        edges = self.building_edges
-        boxes = self.building_boxes
-        if len(foot):
-            edges = np.concatenate([edges, occluder_edges(foot)])
-            boxes = np.concatenate(
-                [boxes, np.stack([foot.min(axis=1), foot.max(axis=1)], axis=1)])
-        # Overlapping occluders need the (costlier) search for crossing edges; they are rare.
-        overlap = boxes_overlap(boxes[:, 0], boxes[:, 1])
-        region = visible_region(origin, self.range_m, edges, self.config.arc_tolerance_m,
-                                overlap)
-        seen = observed_mask(region, foot, origin, self.range_m)
+        region = self.region(origin, foot)
+        seen = self.sees(region, origin, foot)
         for agent_id, cls, st, acc, s in zip(world.ids.tolist(), world.classes, world.states,
                                              world.accel.tolist(), seen):
             if s:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
 from padai.planners.emp import EmPlanner
+from padai.planners.oracle import GroundTruthPlanner, OracleEmPlanner
 from padai.planners.padai_planner import PadaiPlanner
 from padai.planners.rsa import RsaPlanner
 from padai.planners.soap import SoapPlanner
@@ -49,6 +50,9 @@ PLANNERS: dict[str, Registered] = {
     'soap': Registered(SoapPlanner, 'safe occlusion-aware planning with active perception '
                        '(Zhang & Fisac 2021)'),
     'soap_fast': Registered(SoapFastPlanner, "soap's decisions with vectorised geometry"),
+    'oracle_emp': Registered(OracleEmPlanner, 'a reference, not a competitor: EMP on the '
+                             "simulator's ground truth, hidden agents included (in-process "
+                             'only)'),
 }
 
 
@@ -61,6 +65,12 @@ def registered(name: str, checkpoint: str | None = None) -> Registered:
     if checkpoint is not None and not planner.takes_checkpoint:
         raise ValueError(f'planner {name!r} takes no checkpoint (got {str(checkpoint)!r})')
     return planner
+
+
+def sees_ground_truth(name: str) -> bool:
+    """Whether the planner called `name` plans from the ground truth (`planners.oracle`): it
+    runs in-process only, never behind what the ego perceives (the ROS planner node)."""
+    return issubclass(registered(name).factory, GroundTruthPlanner)
 
 
 def describe_planners() -> str:
@@ -83,4 +93,4 @@ def make_planner(name: str, checkpoint: str | None = None) -> Planner:
 
 
 __all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'Registered', 'describe_planners',
-           'make_planner', 'registered']
+           'make_planner', 'registered', 'sees_ground_truth']

@@ -14,17 +14,18 @@ and the same trajectories give a bit-identical run.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from padai.decision.trajectory import check_trajectory, Trajectory
 from padai.perception.sensor import Perception, PerceptionConfig, sensor_origin, WorldAgents
-from padai.types import EgoState, Observation, Outcome
+from padai.types import EgoState, GroundTruth, Observation, ObservedAgent, Outcome
 from padai.world.geometry import box_corners_one, convex_overlap
 from padai.world.road import build_road
 from padai.world.scenario import sample, Scenario
-from padai.world.traffic import spawn_agent, Traffic
+from padai.world.traffic import Agent, spawn_agent, time_at_trigger, Traffic, trigger_due
 
 __all__ = ['EpisodeRecord', 'Simulator', 'StepRecord', 'StepResult']
 
@@ -42,6 +43,15 @@ class StepRecord:
     refused: str | None  # why the trajectory given for this step was not followed
 
 
+@dataclass(frozen=True)
+class Triggered:
+    """A hidden agent timed at its trigger (benchmark v2)."""
+
+    agent_id: int
+    t_s: float  # when the trigger fired [s]
+    untimed: bool  # its timed start was in view; it started later on its route
+
+
 @dataclass
 class EpisodeRecord:
     scenario: str
@@ -50,6 +60,7 @@ class EpisodeRecord:
     steps: list[StepRecord] = field(default_factory=list)
     outcome: Outcome = Outcome.RUNNING
     reason: str = ''
+    triggers: list[Triggered] = field(default_factory=list)  # benchmark v2 timings, in order
 
 
 @dataclass(frozen=True)
@@ -101,6 +112,7 @@ class Simulator:
         self.perception.reset()
         self.outcome, self.reason = Outcome.RUNNING, ''
         self.record = EpisodeRecord(sc.name, mode, seed)
+        self._fire_triggers()
         self.traffic.activate(self.t)
         return self._observe(refused=None)
 
@@ -117,6 +129,7 @@ class Simulator:
         self.ego = self._move_ego(trajectory if refused is None else None)
         self.t = round(self.t + dt, 9)
         self.step_index += 1
+        self._fire_triggers()
         self.traffic.activate(self.t)
         self._judge()
         obs = self._observe(refused)
@@ -133,12 +146,33 @@ class Simulator:
                               ego.v_mps + lim.accel_max_mps2 * dt))
             s, d, _ = path.project_point(x, y, ego.s_m + ego.v_mps * dt)
         else:  # brake in lane, keeping the lateral offset
+            # One step at the mean speed, not `trajectory.stopping_trajectory`: its exact
+            # kinematics (and rounding) would move the ego elsewhere and the recorded episodes.
             v = max(0.0, ego.v_mps - lim.fallback_decel_mps2 * dt)
             s = ego.s_m + 0.5 * (ego.v_mps + v) * dt
             d = ego.d_m
             x, y = (float(c) for c in path.position(s, d))
             yaw = float(path.heading(s))
         return EgoState(round(t1, 9), x, y, yaw, v, (v - ego.v_mps) / dt, s, d)
+
+    def _fire_triggers(self) -> None:
+        """Time the pending hidden agents whose trigger the ego has reached (benchmark v2,
+        `scenario.ArrivalSpec`), out of the view the ego has now."""
+        due = [ag for ag in self.traffic.agents if trigger_due(ag, self.ego.s_m)]
+        if not due:
+            return
+        origin = self.sensor_xy()
+        region = self.perception.region(origin, self.traffic.footprints())
+
+        def hidden(ag: Agent) -> bool:
+            x, y, yaw = ag.pose()
+            foot = box_corners_one(x, y, yaw, ag.spec.length_m, ag.spec.width_m)
+            return not self.perception.sees(region, origin, foot[None])[0]
+
+        for ag in due:
+            time_at_trigger(ag, self.t, self.ego.s_m, self.ego.v_mps, self.scenario.dt_s,
+                            hidden)
+            self.record.triggers.append(Triggered(ag.agent_id, self.t, ag.untimed))
 
     def ego_corners(self) -> np.ndarray:
         """Corners [4, 2] of the ego's footprint."""
@@ -183,6 +217,30 @@ class Simulator:
                            tuple(ag.spec.agent_class for ag in act), states,
                            np.array([ag.a_mps2 for ag in act], dtype=float),
                            self.traffic.footprints())
+
+    def ground_truth(self, perceived: Observation) -> GroundTruth:
+        """Everything on the road now, hidden agents included, beside what the ego perceives
+        (`perceived`, this step's observation): for the full-information reference planner
+        only (`padai.types.GroundTruth`). Histories are the true states of the last
+        `history_steps` steps."""
+        n = self.perception.config.history_steps
+        rows: dict[int, list[tuple[float, float, float, float, float]]] = {}
+        for st in self.record.steps[-n:]:
+            for agent_id, x in zip(st.agent_ids.tolist(), st.agent_states):
+                rows.setdefault(agent_id, []).append((st.t_s, x[0], x[1], x[3], x[2]))
+        agents = []
+        for ag, (x, y, yaw) in zip(self.traffic.active(), self.traffic.poses.tolist()):
+            agents.append(ObservedAgent(
+                ag.agent_id, ag.spec.agent_class, x, y, yaw, ag.v_mps, ag.a_mps2,
+                ag.spec.length_m, ag.spec.width_m, np.array(rows[ag.agent_id]), 0.0))
+        angles = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+        disc = perceived.sensor_xy + self.scenario.sensor.range_m * np.stack(
+            [np.cos(angles), np.sin(angles)], axis=1)
+        world = dataclasses.replace(perceived, visible_region=disc,
+                                    agents=tuple(sorted(agents, key=lambda a: a.agent_id)))
+        routes = {ag.agent_id: (ag.route, ag.s_m, ag.speed_profile)
+                  for ag in self.traffic.active()}
+        return GroundTruth(perceived, world, routes)
 
     def _observe(self, refused: str | None) -> Observation:
         world = self.world()

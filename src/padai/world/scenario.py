@@ -15,6 +15,7 @@ from padai.config import ConfigError, load_yaml, read_each, Reader
 
 SCENARIO_DIR = Path(__file__).parent / 'scenarios'
 AGENT_CLASSES = ('car', 'truck')
+TIMINGS = ('reset', 'trigger')
 
 Range = tuple[float, float]
 
@@ -83,11 +84,21 @@ class ArrivalSpec:
 
     The agent is placed so that, at its desired speed, it reaches the point `at_s_m` of its
     route (default: where its route crosses the ego route) `offset_s` after the ego would reach
-    the same place driving at its start speed. Offset 0 is a head-on meeting.
+    the same place. Offset 0 is a head-on meeting. When the ego "would reach" it depends on the
+    scenario's `timing`:
+
+    - `reset` (benchmark v1): at the episode's start, driving at its start speed;
+    - `trigger` (benchmark v2): at the trigger, the first step at which the ego's centre is
+      within `trigger_within_m` (drawn from the range at reset) of that place along its route,
+      keeping its speed of that moment. Until the trigger the agent does not exist; at the
+      trigger it starts where its timing puts it, or, where that point is in the ego's view,
+      at the nearest point behind it on its route that is hidden (the episode record then
+      names it `untimed`).
     """
 
     at_s_m: float | None
     offset_s: Range
+    trigger_within_m: Range | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +112,7 @@ class AgentSpec:
     start_s_m: Range | None  # where it starts along its route, or None with `arrival`
     arrival: ArrivalSpec | None
     yielding: bool  # waits at its stop line while the ego is about to cross
+    reactive: bool  # False: keeps its speed profile whatever the ego does (a scripted actor)
     stop_line_s_m: float | None  # along its route; required when yielding
     gap_acceptance_s: float  # a yielding agent goes when the ego is this far away in time
     idm: IdmSpec
@@ -118,6 +130,7 @@ class Scenario:
     name: str
     description: str
     file: str
+    timing: str  # how hidden agents are timed: 'reset' (v1) or 'trigger' (v2), `ArrivalSpec`
     dt_s: float
     timeout_s: float
     sensor: SensorSpec
@@ -164,8 +177,11 @@ def _agent(r: Reader) -> AgentSpec:
     if 'arrival' in r.data:
         a = r.child('arrival')
         at = a.raw('at_s_m', None)
+        trigger = a.raw('trigger_within_m', None)
         arrival = ArrivalSpec(at_s_m=None if at is None else a.number('at_s_m', lo=0.0),
-                              offset_s=a.range('offset_s', lo=-60.0, hi=60.0))
+                              offset_s=a.range('offset_s', lo=-60.0, hi=60.0),
+                              trigger_within_m=None if trigger is None else a.range(
+                                  'trigger_within_m', lo=0.0, hi=1000.0))
         a.done()
     if (start is None) == (arrival is None):
         raise ConfigError(f'{r.file}: {r.key("start_s_m")}: expected exactly one of start_s_m '
@@ -188,6 +204,7 @@ def _agent(r: Reader) -> AgentSpec:
         start_s_m=None if start is None else r.range('start_s_m', lo=0.0),
         arrival=arrival,
         yielding=yielding,
+        reactive=r.boolean('reactive', True),
         stop_line_s_m=None if stop is None else r.number('stop_line_s_m', lo=0.0),
         gap_acceptance_s=r.number('gap_acceptance_s', 4.0, lo=0.0, hi=30.0),
         idm=idm)
@@ -238,6 +255,20 @@ def _check_references(s: Scenario) -> None:
                 raise ConfigError(f'{s.file}: {key}: expected {route[i + 1]!r} to be a '
                                   f'successor of {lane_id!r}')
 
+    for name, mode in s.modes.items():
+        for i, a in enumerate(mode.agents):
+            key = f'modes.{name}.agents[{i}].arrival.trigger_within_m'
+            if a.arrival is None:
+                continue
+            if s.timing == 'trigger' and a.arrival.trigger_within_m is None:
+                raise ConfigError(f'{s.file}: {key}: missing (required with timing: trigger)')
+            if s.timing == 'reset' and a.arrival.trigger_within_m is not None:
+                raise ConfigError(f'{s.file}: {key}: expected none with timing: reset (the '
+                                  f'arrival is timed at the start)')
+    for i, a in enumerate(s.agents):
+        if a.arrival is not None and a.arrival.trigger_within_m is not None:
+            raise ConfigError(f'{s.file}: agents[{i}].arrival.trigger_within_m: expected none '
+                              f'(agents present in every mode are timed at the start)')
     check_route('ego.route', s.ego.route)
     for i, a in enumerate(s.agents):
         check_route(f'agents[{i}].route', a.route)
@@ -275,6 +306,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         name=r.string('name'),
         description=r.string('description', ''),
         file=str(path),
+        timing=r.string('timing', 'reset', choices=TIMINGS),
         dt_s=r.number('dt_s', 0.1, lo=0.01, hi=1.0),
         timeout_s=r.number('timeout_s', lo=1.0, hi=3600.0),
         sensor=sensor,

@@ -8,6 +8,7 @@ one only brakes for what is physically in its path.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,15 +41,29 @@ class Agent:
     conflict_s_m: float | None = None  # where its route crosses the ego route (own s)
     ego_conflict_s_m: float | None = None  # the same place as ego route s
     speed_profile: list[float] | None = None  # curve_speed_profile of its route, per vertex
+    trigger: Trigger | None = None  # timing still to come (benchmark v2), see `trigger_due`
+    untimed: bool = False  # its timed start was in view; it started later on its route
 
     def desired_speed_here(self) -> float:
         """Its desired speed, lowered ahead of curves [m/s]."""
         return min(self.desired_speed_mps,
-                   _profile_at(self.speed_profile, self.route.step, self.s_m))
+                   profile_at(self.speed_profile, self.route.step, self.s_m))
 
     def pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of the agent's centre."""
         return self.route.pose_at(self.s_m)
+
+
+@dataclass(frozen=True)
+class Trigger:
+    """A hidden agent's pending timing (`scenario.ArrivalSpec`, timing `trigger`): when the ego
+    comes within `within_m` of `ego_at_s_m` (the meeting place as ego route arc length), the
+    agent is placed to reach `at_s_m` of its own route `offset_s` after the ego would."""
+
+    at_s_m: float  # the meeting place along the agent's route [m]
+    ego_at_s_m: float  # the same place along the ego route [m]
+    within_m: float  # drawn from the spec's trigger_within_m at reset [m]
+    offset_s: float  # drawn at reset [s]
 
 
 def idm_accel(v: float, v0: float, gap_m: float, dv: float, p: IdmSpec) -> float:
@@ -73,7 +88,8 @@ def curve_speed_profile(route: Polyline, decel_mps2: float) -> np.ndarray:
     return allowed
 
 
-def _profile_at(profile: list[float], step: float, s_m: float) -> float:
+def profile_at(profile: list[float], step: float, s_m: float) -> float:
+    """A per-vertex speed profile (`curve_speed_profile`) at arc length s_m [m/s]."""
     i = min(max(int(s_m / step), 0), len(profile) - 2)
     f = min(max(s_m / step - i, 0.0), 1.0)
     return profile[i] + (profile[i + 1] - profile[i]) * f
@@ -86,7 +102,7 @@ def free_drive(route: Polyline, v0: float, p: IdmSpec, until_s_m: float, dt_s: f
     s, v = 0.0, min(v0, profile[0])
     ts, ss, vs = [0.0], [s], [v]
     while s < until_s_m and len(ts) < 100000:
-        acc = idm_accel(v, min(v0, _profile_at(profile, route.step, s)), math.inf, 0.0, p)
+        acc = idm_accel(v, min(v0, profile_at(profile, route.step, s)), math.inf, 0.0, p)
         v_new = max(0.0, v + acc * dt_s)
         s += 0.5 * (v + v_new) * dt_s
         v = v_new
@@ -143,14 +159,19 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
     conflict_s, ego_conflict_s = crossing if crossing else (None, None)
     spawn_time = 0.0
     profile = curve_speed_profile(route, spec.idm.decel_mps2).tolist()
-    if spec.start_s_m is not None:
+    trigger = None
+    if spec.arrival is not None and spec.arrival.trigger_within_m is not None:
+        at_s = _arrival_place(spec, conflict_s)
+        ego_s_at, _ = road.route_path.project(route.position(at_s)[None])
+        offset = focused_offset(rng.random(), spec.arrival.offset_s, arrival_bias)
+        trigger = Trigger(at_s, float(ego_s_at[0]), sample(rng, spec.arrival.trigger_within_m),
+                          offset)
+        spawn_time, s0, v_start = math.inf, 0.0, 0.0
+    elif spec.start_s_m is not None:
         s0 = sample(rng, spec.start_s_m)
-        v_start = min(v, _profile_at(profile, route.step, s0))
+        v_start = min(v, profile_at(profile, route.step, s0))
     else:
-        at_s = spec.arrival.at_s_m if spec.arrival.at_s_m is not None else conflict_s
-        if at_s is None:
-            raise ValueError(f'agent {spec.name!r}: its route never crosses the ego route; '
-                             f'give arrival.at_s_m')
+        at_s = _arrival_place(spec, conflict_s)
         ego_s_at, _ = road.route_path.project(route.position(at_s)[None])
         t_arrive = (float(ego_s_at[0]) - ego_s0) / max(ego_v0, 0.1) + focused_offset(
             rng.random(), spec.arrival.offset_s, arrival_bias)
@@ -164,7 +185,47 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
             s0, v_start = float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
     return Agent(agent_id=agent_id, spec=spec, route=route, desired_speed_mps=v,
                  spawn_time_s=spawn_time, s_m=s0, v_mps=v_start, conflict_s_m=conflict_s,
-                 ego_conflict_s_m=ego_conflict_s, speed_profile=profile)
+                 ego_conflict_s_m=ego_conflict_s, speed_profile=profile, trigger=trigger)
+
+
+def _arrival_place(spec: AgentSpec, conflict_s: float | None) -> float:
+    """Where on its route a timed agent meets the ego: `arrival.at_s_m`, else the crossing."""
+    at_s = spec.arrival.at_s_m if spec.arrival.at_s_m is not None else conflict_s
+    if at_s is None:
+        raise ValueError(f'agent {spec.name!r}: its route never crosses the ego route; '
+                         f'give arrival.at_s_m')
+    return at_s
+
+
+def trigger_due(agent: Agent, ego_s_m: float) -> bool:
+    """Whether a pending agent's trigger fires with the ego's centre at ego_s_m."""
+    tr = agent.trigger
+    return tr is not None and tr.ego_at_s_m - ego_s_m <= tr.within_m
+
+
+HIDE_STEP_M = 1.0  # how far back along its route an agent's start moves while it is in view
+
+
+def time_at_trigger(agent: Agent, t_s: float, ego_s_m: float, ego_v_mps: float, dt_s: float,
+                    hidden: Callable[[Agent], bool]) -> None:
+    """Place a pending agent now (t_s): it reaches its meeting place `offset_s` after the ego
+    would at its current speed (at least 1 m/s), driving alone at its desired speed from a
+    start on its route, or entering at the route start later when the route is too short for
+    that. `hidden(agent)` says whether the agent, as placed, is out of the ego's view; while it
+    is not, the start moves back along the route (the agent is then `untimed`)."""
+    tr, spec = agent.trigger, agent.spec
+    agent.trigger = None
+    t_arrive = max(0.0, tr.ego_at_s_m - ego_s_m) / max(ego_v_mps, 1.0) + tr.offset_s
+    ts, ss, vs = free_drive(agent.route, agent.desired_speed_mps, spec.idm, tr.at_s_m, dt_s)
+    t_into = ts[-1] - t_arrive
+    if t_into <= 0.0:
+        agent.spawn_time_s, agent.s_m, agent.v_mps = t_s - t_into, 0.0, float(vs[0])
+        return
+    agent.spawn_time_s = t_s
+    agent.s_m, agent.v_mps = float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
+    while agent.s_m > 0.0 and not hidden(agent):
+        agent.untimed = True
+        agent.s_m = max(0.0, agent.s_m - HIDE_STEP_M)
 
 
 # A body in the path: (x, y, yaw, length, width, speed, s on this route or None).
@@ -254,8 +315,9 @@ class Traffic:
                                ag.s_m) for ag, p in zip(act, self.poses.tolist())]
         accels = []
         for i, ag in enumerate(act):
-            others = [ego] + [b if act[j].spec.route == ag.spec.route else b[:6] + (None,)
-                              for j, b in enumerate(bodies) if j != i]
+            others = [ego] if ag.spec.reactive else []
+            others += [b if act[j].spec.route == ag.spec.route else b[:6] + (None,)
+                       for j, b in enumerate(bodies) if j != i]
             gap, v_lead = _leader_gap(ag, others)
             if ag.spec.yielding and not ag.committed:
                 stop_gap = ag.spec.stop_line_s_m - (ag.s_m + 0.5 * ag.spec.length_m)

@@ -2,6 +2,7 @@
 # from the right (northbound) emerge from behind them.
 name: crossroad
 description: Four-way crossing with buildings on every corner; cars emerge from either side.
+timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 25.0
 sensor:

@@ -2,6 +2,7 @@
 # hides both the ego's lane and the opposing lane ahead of it; oncoming cars may be behind it.
 name: overtake
 description: Undivided two-lane road; a slow truck hides oncoming traffic.
+timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 60.0
 sensor:

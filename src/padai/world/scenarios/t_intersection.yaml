@@ -3,6 +3,7 @@
 # A car from the side road turns left across the ego lane.
 name: t_intersection
 description: Ego drives through a T-junction; buildings hide the side road on the right.
+timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 25.0
 sensor:
