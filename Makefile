@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v2 clean distclean
 
 setup:
 	scripts/setup.sh
@@ -55,6 +55,17 @@ baselines: setup
 	      --workers $(BASELINE_WORKERS) --json results/baselines/$$s-$$p.json || exit 1; \
 	  done; done; \
 	padai report results/baselines/*.json -o results/baselines/report
+
+# Benchmark v2 (src/padai/world/scenarios/v2/: hidden agents timed at a trigger, scripted actors)
+# with the full-information reference oracle_emp: 100 episodes each, seeds 1000-1099.
+BASELINE_V2_PLANNERS ?= constant_speed emp rsa oracle_emp
+baselines-v2: setup
+	$(IN_ENV) mkdir -p results/v2 && for s in overtake t_intersection crossroad; do \
+	  for p in $(BASELINE_V2_PLANNERS); do \
+	    padai eval --scenario v2/$$s --planner $$p --episodes 100 --seed 1000 \
+	      --workers $(BASELINE_WORKERS) --json results/v2/$$s-$$p.json || exit 1; \
+	  done; done; \
+	padai report results/v2/*.json -o results/v2/report --figures 0
 
 # Build outputs and caches; keeps .venv, which takes a minute to make again.
 clean:

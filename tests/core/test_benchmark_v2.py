@@ -241,3 +241,28 @@ def test_the_old_timing_still_reproduces_its_recorded_results():
     path = Path(__file__).resolve().parents[2] / 'results/baselines/crossroad-constant_speed.json'
     c = reproduce(path)
     assert c.episodes == 100 and not c.differences, c.differences[:5]
+
+
+def test_v2_results_count_untimed_episodes_and_v1_results_do_not():
+    from padai.evaluation.evaluate import EvalConfig, evaluate
+
+    v2 = evaluate(EvalConfig('v2/crossroad', 'constant_speed', episodes=4, seed=1000))
+    assert all(isinstance(run['untimed'], bool) for run in v2['runs'])
+    assert v2['untimed_share'] == sum(run['untimed'] for run in v2['runs']) / 4
+    v1 = evaluate(EvalConfig('crossroad', 'constant_speed', episodes=2, seed=1000))
+    assert 'untimed_share' not in v1 and all('untimed' not in run for run in v1['runs'])
+
+
+def test_the_report_gives_speeds_as_a_fraction_of_the_oracles():
+    from pathlib import Path
+
+    from padai.tools.report import oracle_fractions
+
+    cells = {('emp', 'crossroad'): (Path('a'), {'mean_speed_mps': 6.0}),
+             ('oracle_emp', 'crossroad'): (Path('b'), {'mean_speed_mps': 12.0}),
+             ('rsa', 'crossroad'): (Path('c'), {'mean_speed_mps': None})}
+    lines = oracle_fractions(cells, ['crossroad'])
+    assert '| emp | 0.50 |' in lines and '| oracle_emp | 1.00 |' in lines
+    assert '| rsa | - |' in lines
+    assert oracle_fractions({k: v for k, v in cells.items() if k[0] != 'oracle_emp'},
+                            ['crossroad']) == []

@@ -29,7 +29,10 @@ successful episode to average is null):
     runs            one per episode, in episode order: index, mode, seed, outcome (success,
                     collision, timeout or offroad), reason, mean_speed_mps (over the episode,
                     as rollout.mean_speed), steps (simulator steps), duration_s (simulation time
-                    at the end) [s], refused_steps (steps whose trajectory the simulator refused)
+                    at the end) [s], refused_steps (steps whose trajectory the simulator refused),
+                    and for a scenario with `timing: trigger` (benchmark v2) untimed (a hidden
+                    agent's timed start was in view, so it started later on its route)
+    untimed_share   (benchmark v2 only, also per mode) the share of untimed episodes
     workers, wall_time_s, episodes_per_min_per_worker   how long it took (pool start included)
     machine         processor, cores, platform, python and numpy versions
     padai_version, created_utc
@@ -93,6 +96,8 @@ def run_one(sim: Simulator, planner: Planner, index: int, mode: str,
            'reason': rec.reason, 'mean_speed_mps': mean_speed(rec),
            'steps': len(rec.steps) - 1, 'duration_s': rec.steps[-1].t_s,
            'refused_steps': sum(st.refused is not None for st in rec.steps)}
+    if sim.scenario.timing == 'trigger':
+        run['untimed'] = any(t.untimed for t in rec.triggers)
     return run, times
 
 
@@ -156,7 +161,9 @@ def plan_time_stats(times_s: np.ndarray) -> dict:
 def metrics(runs: list[dict], times_s: np.ndarray) -> dict:
     """The scored block (rates, mean speed, plan times) of a set of runs."""
     s = Summary.of_outcomes((Outcome[r['outcome'].upper()], r['mean_speed_mps']) for r in runs)
-    return {'episodes': s.episodes, 'success_rate': s.success_rate,
+    extra = ({'untimed_share': sum(r['untimed'] for r in runs) / len(runs)}
+             if runs and 'untimed' in runs[0] else {})
+    return {**extra, 'episodes': s.episodes, 'success_rate': s.success_rate,
             'collision_rate': s.collision_rate, 'timeout_rate': s.timeout_rate,
             'offroad_rate': s.offroad_rate,
             'mean_speed_mps': None if math.isnan(s.speed_mps) else s.speed_mps,

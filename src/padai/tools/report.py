@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from padai.evaluation.evaluate import load_results
+from padai.evaluation.reproduce import recorded_scenario
 from padai.evaluation.rollout import run_episode
 from padai.planners import make_planner
 from padai.sim.simulator import EpisodeRecord, Simulator
@@ -73,6 +74,29 @@ def table(cells: dict[tuple[str, str], tuple[Path, dict]]) -> tuple[list[str], l
     return scenarios, rows
 
 
+ORACLE = 'oracle_emp'  # the full-information reference (padai.planners.oracle)
+
+
+def oracle_fractions(cells: dict[tuple[str, str], tuple[Path, dict]], scenarios: list[str]
+                     ) -> list[str]:
+    """Markdown lines: each planner's mean speed as a fraction of the oracle's in the same
+    scenario, where the files include the oracle's; none otherwise."""
+    ceiling = {sc: res['mean_speed_mps'] for (p, sc), (_, res) in cells.items() if p == ORACLE}
+    if not ceiling:
+        return []
+    lines = ['', f"Mean speed as a fraction of {ORACLE}'s (the full-information ceiling):", '',
+             '| planner | ' + ' | '.join(scenarios) + ' |',
+             '|---' + '|---:' * len(scenarios) + '|']
+    for planner in dict.fromkeys(p for p, _ in cells):
+        values = []
+        for sc in scenarios:
+            res = cells.get((planner, sc), (None, {}))[1]
+            v, top = res.get('mean_speed_mps'), ceiling.get(sc)
+            values.append('-' if v is None or not top else f'{v / top:.2f}')
+        lines.append(f'| {planner} | ' + ' | '.join(values) + ' |')
+    return lines
+
+
 def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) -> list[Path]:
     """Write `table.md` (rounded, '-' where missing) and `table.csv` (full precision, empty
     where missing)."""
@@ -87,6 +111,7 @@ def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) 
     for row in rows:
         values = [fmt(x, 2 if i % 3 == 2 else 1) for i, x in enumerate(row[1:])]
         lines.append('| ' + ' | '.join([row[0]] + values) + ' |')
+    lines += oracle_fractions(cells, scenarios)
     n = sorted({res['episodes'] for _, res in cells.values()})
     lines += ['', 'SR: success rate, CR: collision rate, speed: mean ego speed of the successful '
               f'episodes [m/s]; {"/".join(map(str, n))} episodes per cell, modes split evenly.',
@@ -114,8 +139,7 @@ def choose_runs(results: dict, figures: int | None) -> list[dict]:
 
 def replay(results: dict, run: dict) -> tuple[Simulator, EpisodeRecord]:
     """Re-run one episode of a results file in-process."""
-    file = results.get('scenario_file')
-    scenario = load_scenario(file if file and Path(file).exists() else results['scenario'])
+    scenario = load_scenario(recorded_scenario(results))
     sim = Simulator(scenario)
     planner = make_planner(results['planner'], results.get('checkpoint'))
     record = run_episode(sim, planner, run['mode'], run['seed'])
