@@ -175,17 +175,22 @@ def spawn_agent(agent_id: int, spec: AgentSpec, road: RoadMap, ego_s0: float,
         ego_s_at, _ = road.route_path.project(route.position(at_s)[None])
         t_arrive = (float(ego_s_at[0]) - ego_s0) / max(ego_v0, 0.1) + focused_offset(
             rng.random(), spec.arrival.offset_s, arrival_bias)
-        # Start where a driver alone on its route would be t_arrive before reaching at_s, or
-        # enter at the route start later when the route is too short for that.
-        ts, ss, vs = free_drive(route, v, spec.idm, at_s, dt_s)
-        t_into = ts[-1] - t_arrive
-        if t_into <= 0.0:
-            spawn_time, s0, v_start = -t_into, 0.0, float(vs[0])
-        else:
-            s0, v_start = float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
+        spawn_time, s0, v_start = timed_start(route, v, spec.idm, at_s, t_arrive, dt_s)
     return Agent(agent_id=agent_id, spec=spec, route=route, desired_speed_mps=v,
                  spawn_time_s=spawn_time, s_m=s0, v_mps=v_start, conflict_s_m=conflict_s,
                  ego_conflict_s_m=ego_conflict_s, speed_profile=profile, trigger=trigger)
+
+
+def timed_start(route: Polyline, v0: float, p: IdmSpec, at_s_m: float, t_arrive_s: float,
+                dt_s: float) -> tuple[float, float, float]:
+    """(delay [s], start s [m], start speed [m/s]) of a driver alone on its route, at desired
+    speed v0, that reaches at_s_m t_arrive_s from now: where it would be t_arrive_s before, or
+    entering at the route start after a delay when the route is too short for that."""
+    ts, ss, vs = free_drive(route, v0, p, at_s_m, dt_s)
+    t_into = ts[-1] - t_arrive_s
+    if t_into <= 0.0:
+        return -t_into, 0.0, float(vs[0])
+    return 0.0, float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
 
 
 def _arrival_place(spec: AgentSpec, conflict_s: float | None) -> float:
@@ -216,13 +221,11 @@ def time_at_trigger(agent: Agent, t_s: float, ego_s_m: float, ego_v_mps: float, 
     tr, spec = agent.trigger, agent.spec
     agent.trigger = None
     t_arrive = max(0.0, tr.ego_at_s_m - ego_s_m) / max(ego_v_mps, 1.0) + tr.offset_s
-    ts, ss, vs = free_drive(agent.route, agent.desired_speed_mps, spec.idm, tr.at_s_m, dt_s)
-    t_into = ts[-1] - t_arrive
-    if t_into <= 0.0:
-        agent.spawn_time_s, agent.s_m, agent.v_mps = t_s - t_into, 0.0, float(vs[0])
-        return
-    agent.spawn_time_s = t_s
-    agent.s_m, agent.v_mps = float(np.interp(t_into, ts, ss)), float(np.interp(t_into, ts, vs))
+    delay, agent.s_m, agent.v_mps = timed_start(agent.route, agent.desired_speed_mps, spec.idm,
+                                                tr.at_s_m, t_arrive, dt_s)
+    agent.spawn_time_s = t_s + delay
+    if delay > 0.0:
+        return  # it enters at the route start later
     while agent.s_m > 0.0 and not hidden(agent):
         agent.untimed = True
         agent.s_m = max(0.0, agent.s_m - HIDE_STEP_M)
