@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v2 clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 clean distclean
 
 setup:
 	scripts/setup.sh
@@ -44,28 +44,31 @@ demo: setup
 bench: setup
 	$(IN_ENV) padai bench
 
-# The baselines' table in the README: 100 episodes per scenario and planner, seeds 1000-1099
-# (never used for training), then the paper-style table and figures.
-BASELINE_PLANNERS ?= constant_speed emp rsa
+# The benchmark's table in the README (benchmark v2, the shipped scenario files): 100 episodes
+# per scenario and planner, seeds 1000-1099 (never used for training or tuning), then the
+# paper-style table. `padai` runs the shipped policy of each scenario (models/S/policy.pt);
+# soap_fast plans as soap does (tests/core/test_soap_fast.py) and takes ~1 h on the overtake.
+BASELINE_PLANNERS ?= constant_speed emp rsa oracle_emp padai soap_fast
 BASELINE_WORKERS ?= 2
+BASELINE_DIR ?= results/baselines
 baselines: setup
-	$(IN_ENV) for s in overtake t_intersection crossroad; do \
+	$(IN_ENV) mkdir -p $(BASELINE_DIR) && for s in overtake t_intersection crossroad; do \
 	  for p in $(BASELINE_PLANNERS); do \
-	    padai eval --scenario $$s --planner $$p --episodes 100 --seed 1000 \
-	      --workers $(BASELINE_WORKERS) --json results/baselines/$$s-$$p.json || exit 1; \
+	    ckpt=$$([ $$p != padai ] || echo "--checkpoint models/$$s/policy.pt"); \
+	    padai eval --scenario $$s --planner $$p $$ckpt --episodes 100 --seed 1000 \
+	      --workers $(BASELINE_WORKERS) --json $(BASELINE_DIR)/$$s-$$p.json || exit 1; \
 	  done; done; \
-	padai report results/baselines/*.json -o results/baselines/report
+	padai report $(BASELINE_DIR)/*.json -o $(BASELINE_DIR)/report
 
-# Benchmark v2 (src/padai/world/scenarios/v2/: hidden agents timed at a trigger, scripted actors)
-# with the full-information reference oracle_emp: 100 episodes each, seeds 1000-1099.
-BASELINE_V2_PLANNERS ?= constant_speed emp rsa oracle_emp
-baselines-v2: setup
-	$(IN_ENV) mkdir -p results/v2 && for s in overtake t_intersection crossroad; do \
-	  for p in $(BASELINE_V2_PLANNERS); do \
-	    padai eval --scenario v2/$$s --planner $$p --episodes 100 --seed 1000 \
-	      --workers $(BASELINE_WORKERS) --json results/v2/$$s-$$p.json || exit 1; \
+# Benchmark v1 (src/padai/world/scenarios/v1/: hidden agents timed at reset), kept so that its
+# recorded results (results/v1/) reproduce: `padai reproduce results/v1/baselines/*.json`.
+baselines-v1: setup
+	$(IN_ENV) for s in overtake t_intersection crossroad; do \
+	  for p in constant_speed emp rsa; do \
+	    padai eval --scenario v1/$$s --planner $$p --episodes 100 --seed 1000 \
+	      --workers $(BASELINE_WORKERS) --json results/v1/baselines/$$s-$$p.json || exit 1; \
 	  done; done; \
-	padai report results/v2/*.json -o results/v2/report --figures 0
+	padai report results/v1/baselines/*.json -o results/v1/baselines/report
 
 # Build outputs and caches; keeps .venv, which takes a minute to make again.
 clean:

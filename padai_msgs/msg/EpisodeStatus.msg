@@ -20,3 +20,6 @@ string reason
 # instead), e.g. 'no trajectory' or 'trajectory time is not strictly increasing'; empty when
 # it was followed.
 string refused
+# Benchmark v2 (a scenario with `timing: trigger`): a hidden agent of this episode, timed at its
+# trigger so far, had its timed start in the ego's view and started later on its route.
+bool untimed

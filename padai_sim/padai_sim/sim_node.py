@@ -131,7 +131,8 @@ class SimNode(Node):
         status = pm.EpisodeStatus(scenario=self.scenario_name, mode=sim.mode, seed=sim.seed,
                                   step=sim.step_index, sim_time_s=t,
                                   outcome=OUTCOME_CODES[sim.outcome], reason=sim.reason,
-                                  refused=refused or '')
+                                  refused=refused or '',
+                                  untimed=any(tr.untimed for tr in sim.record.triggers))
         status.header.stamp, status.header.frame_id = st, f
         self.pub_status.publish(status)
         self.waiting_since = time.monotonic()

@@ -148,10 +148,10 @@ class EpisodeRunner:
         self._spin_until(settled, self.settings.ready_timeout_s,
                          lambda: 'stack not connected: ' + '; '.join(self._missing(names)))
 
-    def run_episode(self, scenario: str, index: int, mode: str,
-                    seed: int) -> tuple[dict, list[float]]:
-        """One episode: its `runs` entry (as padai.evaluation.evaluate.run_one) and its plan
-        times [s]."""
+    def run_episode(self, scenario: str, index: int, mode: str, seed: int,
+                    trigger_timing: bool = False) -> tuple[dict, list[float]]:
+        """One episode: its `runs` entry (as padai.evaluation.evaluate.run_one, with `untimed`
+        for a scenario with `timing: trigger`) and its plan times [s]."""
         for store in (self.statuses, self.egos, self.decisions):
             store.clear()
         label = f'episode {index} ({mode}, seed {seed})'
@@ -189,6 +189,8 @@ class EpisodeRunner:
                'reason': end.reason, 'mean_speed_mps': sum(speeds.values()) / len(speeds),
                'steps': int(end.step), 'duration_s': end_s,
                'refused_steps': len({s.step for s in ours() if s.refused})}
+        if trigger_timing:
+            run['untimed'] = bool(end.untimed)
         plan_times = [d.compute_time_s for d in self.decisions
                       if _stamp_s(d.header) < end_s - 1e-9]
         return run, plan_times
@@ -267,7 +269,8 @@ def up(args: argparse.Namespace) -> int:
             _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
             runs, times = [], []
             for k, (index, mode, seed) in enumerate(jobs):
-                run, plan_times = runner.run_episode(args.scenario, index, mode, seed)
+                run, plan_times = runner.run_episode(args.scenario, index, mode, seed,
+                                                    scenario.timing == 'trigger')
                 runs.append(run)
                 times.append(plan_times)
                 _say(f'episode {k + 1}/{len(jobs)}: {mode} seed {seed}: {run["outcome"]} '

@@ -75,8 +75,9 @@ def test_passes_the_slow_truck_in_the_opposing_lane_and_returns(seed):
 
 def crossing_case():
     """The crossroad without buildings: a slow car from the left, visible from the start,
-    arrives at the conflict 1 s before the ego would at its entry speed and stays ~2.5 s."""
-    sc = load_scenario('crossroad')
+    arrives at the conflict 1 s before the ego would at its entry speed and stays ~2.5 s
+    (benchmark v1's timing at reset: the car is there from the first step)."""
+    sc = load_scenario('v1/crossroad')
     spec = sc.modes['left'].agents[0]
     spec = dataclasses.replace(spec, desired_speed_mps=(3.0, 3.0),
                                arrival=dataclasses.replace(spec.arrival, offset_s=(-1.0, -1.0)))

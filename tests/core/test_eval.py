@@ -1,7 +1,6 @@
 """Closed-loop evaluation and reporting: schema, seeds, mode split, parallel runs, the report."""
 
 import csv
-import io
 import json
 from collections import Counter
 
@@ -9,7 +8,7 @@ import pytest
 
 from padai.config import ConfigError
 from padai.evaluation.evaluate import (episode_jobs, EvalConfig, evaluate, load_results, metrics,
-                                       Progress, write_results)
+                                       write_results)
 from padai.evaluation.rollout import mean_speed, run_episode
 from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS, Registered
 from padai.sim.simulator import Simulator
@@ -199,20 +198,3 @@ def test_make_planner_checkpoint(monkeypatch):
         make_planner('learned')
     with pytest.raises(ValueError, match='takes no checkpoint'):
         make_planner('constant_speed', 'w.pt')
-
-
-def test_progress_bar_only_on_a_terminal():
-    quiet = io.StringIO()
-    bar = Progress(3, 'eval', stream=quiet)
-    bar.update(3)
-    bar.close()
-    assert quiet.getvalue() == ''
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty = Tty()
-    bar = Progress(4, 'eval', stream=tty, width=8)
-    bar.update(4)
-    assert '[########] 4/4' in tty.getvalue()

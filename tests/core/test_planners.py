@@ -28,7 +28,7 @@ def hidden_agent_cases():
     behind the truck, and the padai planner (its `checkpoint` is exported to ONNX first)."""
     for name, mode in (('crossroad', 'both'), ('overtake', 'early'), ('t_intersection', 'late')):
         # Every planner but the full-information reference, which is handed the ground truth
-        # by construction (tests/core/test_benchmark_v2.py proves it is the only one).
+        # by construction (tests/core/test_benchmark.py proves it is the only one).
         for planner in sorted(n for n in PLANNERS if not sees_ground_truth(n)):
             slow = planner == 'padai' or (name == 'overtake' and planner.startswith('soap'))
             yield pytest.param(name, mode, planner, marks=[pytest.mark.slow] if slow else [])

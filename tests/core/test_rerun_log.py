@@ -14,7 +14,7 @@ from padai.world.scenario import load_scenario
 
 # Scenario, mode with hidden agents, seed, planner, and how long to log [s].
 EPISODES = [('overtake', 'late', 1, 'emp', 2.5),
-            ('t_intersection', 'early', 1, 'padai', 4.0),
+            ('t_intersection', 'early', 1, 'padai', 6.5),
             ('crossroad', 'both', 1, 'constant_speed', 6.0)]
 
 STATIC = ['/world/map/centerlines', '/world/map/edges', '/world/buildings']

@@ -33,7 +33,10 @@ def test_same_seed_same_run_bit_for_bit(name):
     b = run_episode(Simulator(load_scenario(name)), ConstantSpeedPlanner(), mode, seed=7)
     records_equal(a, b)
     c = run_episode(Simulator(sc), ConstantSpeedPlanner(), mode, seed=8)
-    assert not np.array_equal(a.steps[5].agent_states, c.steps[5].agent_states)
+    assert a.steps[5].ego != c.steps[5].ego  # another seed, another draw
+    assert any(x.agent_states.shape != y.agent_states.shape
+               or not np.array_equal(x.agent_states, y.agent_states)
+               for x, y in zip(a.steps, c.steps))
 
 
 def test_mode_drawn_from_the_seed_covers_all_modes():
@@ -172,6 +175,30 @@ def test_yielding_agent_waits_at_its_stop_line_while_the_ego_passes():
         assert front_y <= stop_y + 1e-6
         assert crossing.agent_states[k, 3] < 0.6 * agent.desired_speed_mps  # it slowed down
         assert agent.committed  # then it went
+
+
+def test_a_yielding_driver_over_its_line_while_it_must_wait_stops_there():
+    """A yielding driver that has crept past its stop line while the ego is close does not
+    take that as leave to go (it used to, and drove into the ego); it goes once the ego is
+    through."""
+    sim = Simulator(load_scenario('t_intersection'))
+    obs = sim.reset('yielding', 0)
+    ego = ConstantSpeedPlanner()
+    ego.reset(sim.scenario)
+    while not sim.traffic.active():
+        obs = sim.step(ego.plan(obs)).observation
+    agent = sim.traffic.active()[0]
+    agent.s_m = agent.spec.stop_line_s_m - 0.5 * agent.spec.length_m + 0.3  # 0.3 m over
+    agent.v_mps = 1.5
+    s_over = agent.s_m
+    while True:
+        res = sim.step(ego.plan(obs))
+        obs = res.observation
+        if obs.ego.x_m < -8.0:  # the ego is close: it waits where it is
+            assert not agent.committed and agent.s_m < s_over + 0.5
+        if res.outcome is not Outcome.RUNNING:
+            break
+    assert res.outcome is Outcome.SUCCESS and agent.committed  # and went after the ego
 
 
 @pytest.mark.slow

@@ -16,13 +16,17 @@ from padai.decision.policy_io import EnvConfig
 from padai.learning.env import PadaiEnv
 from padai.learning.teacher import behaviour_clone, collect, OvertakeTeacher, PretrainConfig
 from padai.model import build_actor_critic, obs_to_torch, PolicyConfig
+from padai.world.scenario import load_scenario
 
-OVERTAKE = EnvConfig(scenario='overtake')
+# Benchmark v1's overtake, the teacher's (and the shipped policy's) home: its 100 m sensor sees
+# the opposing lane clear for the teacher's 95 m. Benchmark v2's 50 m sensor never does, so
+# there the teacher follows the truck (test below).
+OVERTAKE = EnvConfig(scenario='v1/overtake')
 
 
-def drive(mode: str, seed: int) -> tuple[dict, list]:
+def drive(mode: str, seed: int, config: EnvConfig = OVERTAKE) -> tuple[dict, list]:
     """One clean teacher episode; (last info, [(t, s, d, v, truck_s)] per decision)."""
-    env, teacher = PadaiEnv(OVERTAKE), OvertakeTeacher()
+    env, teacher = PadaiEnv(config), OvertakeTeacher()
     env.reset(seed=seed, options={'mode': mode})
     trace, done, info = [], False, {}
     while not done:
@@ -50,6 +54,15 @@ def test_teacher_probes_then_overtakes_when_nobody_comes():
     ahead = [row for row in trace if row[4] is not None and row[1] > row[4] + 10.0]
     assert ahead and abs(trace[-1][2]) < 0.5
     assert info['t_s'] < 25.0  # following a 4-6 m/s truck for 200 m takes 33 s or more
+
+
+def test_teacher_follows_where_the_sensor_cannot_see_the_lane_clear():
+    """Benchmark v2's overtake (50 m sensor): the opposing lane is never seen clear for 95 m,
+    so the teacher probes but never pulls out, and follows the truck to the goal."""
+    assert load_scenario('overtake').sensor.range_m < OvertakeTeacher().clear_m
+    info, trace = drive('none', seed=0, config=EnvConfig(scenario='overtake'))
+    assert info['outcome'] == 'success'
+    assert max(row[2] for row in trace) < 2.0  # never out in the opposing lane
 
 
 def test_teacher_does_not_commit_while_the_opposing_lane_is_not_seen_clear():

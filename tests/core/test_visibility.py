@@ -1,6 +1,7 @@
 """The visible region is exact enough, and the occlusion it models is real."""
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -89,18 +90,21 @@ def test_side_road_agent_hidden_until_it_passes_the_corner():
     assert -12.0 < first < -5.0  # emerges only near the corner
 
 
-def test_hidden_agents_never_reach_the_observation():
-    sc = load_scenario('crossroad')
+@pytest.mark.parametrize('name', ['v1/crossroad', 'crossroad'])
+def test_hidden_agents_never_reach_the_observation(name):
+    """Benchmark v1 places the crossing cars at the start, v2 at their trigger: either way
+    an agent is observed only once seen, and present-but-hidden agents stay out."""
+    sc = load_scenario(name)
     sim = Simulator(sc)
     obs = sim.reset('both', seed=4)
-    assert sim.traffic.active() and not obs.agents  # present but hidden at the start
     from padai.planners import ConstantSpeedPlanner
     planner = ConstantSpeedPlanner()
     planner.reset(sc)
-    ever_seen = set()
+    ever_seen, hidden_steps = set(), 0
     while True:
         rec = sim.record.steps[-1]
         ever_seen |= {int(i) for i, s in zip(rec.agent_ids, rec.observed) if s}
+        hidden_steps += int((~rec.observed).any())
         assert {a.agent_id for a in obs.agents} <= ever_seen
         for a in obs.agents:
             assert a.history[-1, 0] <= obs.t_s
@@ -109,6 +113,7 @@ def test_hidden_agents_never_reach_the_observation():
         obs = res.observation
         if res.outcome.name != 'RUNNING':
             break
+    assert hidden_steps > 0 and ever_seen  # there was something to hide, and it was seen
 
 
 def shadow_reference(origin, range_m, boxes):

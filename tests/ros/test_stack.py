@@ -24,7 +24,8 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 # (0..steps) of EgoState and EpisodeStatus, 10 ms apart. Step k: ego speed seed + k [m/s],
 # sim time 0.1 k [s]; step 1 is refused; the last step's outcome is success for an even seed,
 # collision for an odd one, and its EgoState comes after its status (topics keep no common
-# order). With `stall`, only step 0 is published. Each reset touches `<marker>`.
+# order); a seed divisible by 3 is untimed. With `stall`, only step 0 is published. Each reset
+# touches `<marker>`.
 FAKE_SIM = """
 import sys
 from pathlib import Path
@@ -66,7 +67,8 @@ class FakeSim(Node):
         ego = EgoState(speed_mps=float(job.seed + k))
         ego.header.stamp = stamp
         status = EpisodeStatus(scenario=job.scenario, mode=job.mode, seed=job.seed, step=k,
-                               sim_time_s=t, refused='no trajectory' if k == 1 else '')
+                               sim_time_s=t, refused='no trajectory' if k == 1 else '',
+                               untimed=job.seed % 3 == 0)
         status.header.stamp = stamp
         if k == self.steps:
             status.outcome = EpisodeStatus.COLLISION if job.seed % 2 else EpisodeStatus.SUCCESS
@@ -202,6 +204,8 @@ def test_episodes_against_a_fake_sim_give_the_eval_json(tmp_path):
         assert run['refused_steps'] == 1
         assert run['outcome'] == ('collision' if run['seed'] % 2 else 'success')
         assert run['reason'] == ('collision with 7' if run['seed'] % 2 else 'reached the goal')
+        assert run['untimed'] == (run['seed'] % 3 == 0)  # the overtake is benchmark v2
+    assert res['untimed_share'] == pytest.approx(1 / 3)
     assert res['success_rate'] == pytest.approx(2 / 3)
     assert res['collision_rate'] == pytest.approx(1 / 3)
     assert res['mean_speed_mps'] == pytest.approx(13.0)  # successful runs only: 12 and 14

@@ -9,7 +9,8 @@ pytestmark = [
     pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
 ]
 
-SCENARIO, MODE, SEED, STEPS = 'crossroad', 'both', 1, 5
+# Benchmark v1's crossroad: its two cars are on the road, hidden, from the first step.
+SCENARIO, MODE, SEED, STEPS = 'v1/crossroad', 'both', 1, 5
 
 
 @pytest.fixture

@@ -8,7 +8,9 @@ modes in file order, with simulator seed `seed + i`. So 100 episodes of a four-m
 give 25 per mode, and any count splits the modes as evenly as it can (the first modes get one
 more). A run is reproducible from (scenario file, planner, checkpoint, mode, seed), and
 `--workers N` (N processes, 'spawn' context, each building its own simulator and planner by
-name) gives the same runs as a serial evaluation; only the timings differ.
+name) gives the same runs as a serial evaluation; only the timings differ. On a terminal, a
+progress bar on stderr (`padai.progress`) counts the episodes done, with the success and
+collision rates so far; off a terminal nothing is printed while it runs.
 
 Results file, schema version 1 (JSON; rates are fractions in [0, 1]; a mean speed with no
 successful episode to average is null):
@@ -48,18 +50,19 @@ import math
 import multiprocessing
 import os
 import platform
-import sys
 import time
+from collections import Counter
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
 from padai.config import ConfigError, read_text, Reader
 from padai.evaluation.rollout import mean_speed, run_episode, Summary
 from padai.planners import make_planner, Planner
+from padai.progress import Progress
 from padai.sim.simulator import Simulator
 from padai.types import Outcome
 from padai.world.scenario import load_scenario, Scenario
@@ -114,40 +117,6 @@ def _worker_episode(job: tuple[int, str, int]) -> tuple[dict, list[float]]:
     return run_one(*_WORKER, *job)
 
 
-class Progress:
-    """A one-line progress bar on stderr, drawn only when the stream is a terminal."""
-
-    def __init__(self, total: int, label: str, stream: TextIO | None = None, width: int = 30):
-        self.total, self.label, self.width = total, label, width
-        self.stream = sys.stderr if stream is None else stream
-        self.enabled = self.stream.isatty()
-        self.t0 = time.monotonic()
-        self._drawn = 0.0
-        self._width = 0  # of the line drawn last
-
-    def update(self, done: int) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if done < self.total and now - self._drawn < 0.1:
-            return
-        self._drawn = now
-        elapsed = now - self.t0
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        bar = '#' * int(self.width * done / self.total)
-        line = (f'{self.label} [{bar:<{self.width}}] {done}/{self.total} {elapsed:.0f} s, '
-                f'{eta:.0f} s left')
-        self.stream.write(f'\r{line:<{self._width}}')
-        self._width = len(line)
-        self.stream.flush()
-
-    def close(self) -> None:
-        """Wipe the bar, so that what is printed next starts on a clean line."""
-        if self.enabled and self._width:
-            self.stream.write('\r' + ' ' * self._width + '\r')
-            self.stream.flush()
-
-
 def plan_time_stats(times_s: np.ndarray) -> dict:
     """p50, p95, p99 and mean [ms] of plan-call wall times [s], and the number of calls."""
     if len(times_s) == 0:
@@ -198,24 +167,32 @@ def evaluate(config: EvalConfig) -> dict:
     planner = make_planner(config.planner, config.checkpoint)  # fails here, not in a worker
     jobs = episode_jobs(scenario.mode_names, config.episodes, config.seed)
     workers = min(config.workers, len(jobs))
-    progress = Progress(len(jobs), f'eval {scenario.name}/{config.planner}')
+    progress = Progress(len(jobs), f'eval {scenario.name}/{config.planner}', 'episode')
     results: list[tuple[dict, list[float]]] = []
+    outcomes: Counter[str] = Counter()
+
+    def done(result: tuple[dict, list[float]]) -> None:
+        results.append(result)
+        outcomes[result[0]['outcome']] += 1
+        progress.update(len(results), f'success {outcomes["success"] / len(results):.0%}, '
+                        f'collision {outcomes["collision"] / len(results):.0%}')
+
     t0 = time.perf_counter()
-    if workers == 1:
-        sim = Simulator(scenario)
-        for job in jobs:
-            results.append(run_one(sim, planner, *job))
-            progress.update(len(results))
-    else:
-        ctx = multiprocessing.get_context('spawn')
-        with ctx.Pool(workers, _init_worker,
-                      (scenario.file, config.planner, config.checkpoint)) as pool:
-            for res in pool.imap_unordered(_worker_episode, jobs):
-                results.append(res)
-                progress.update(len(results))
-        results.sort(key=lambda res: res[0]['index'])
-    wall_s = time.perf_counter() - t0
-    progress.close()
+    try:
+        if workers == 1:
+            sim = Simulator(scenario)
+            for job in jobs:
+                done(run_one(sim, planner, *job))
+        else:
+            ctx = multiprocessing.get_context('spawn')
+            with ctx.Pool(workers, _init_worker,
+                          (scenario.file, config.planner, config.checkpoint)) as pool:
+                for res in pool.imap_unordered(_worker_episode, jobs):
+                    done(res)
+            results.sort(key=lambda res: res[0]['index'])
+        wall_s = time.perf_counter() - t0
+    finally:
+        progress.close()
 
     return assemble_results(scenario, config, [run for run, _ in results],
                             [t for _, t in results], workers, wall_s)

@@ -33,6 +33,7 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 from torch import nn
 
 from padai.config import to_plain
+from padai.learning.run_folder import BEST_CHECKPOINT, CURVE_PNG, LAST_CHECKPOINT, step_checkpoint
 from padai.learning.train_log import EpisodeStats, outcome_name, plot_training_curve, ScalarLog
 from padai.model import ActorCritic, build_actor_critic, obs_to_torch, ObsNormalizer, PolicyConfig
 from padai.model.checkpoint import load_checkpoint, save_checkpoint
@@ -88,9 +89,11 @@ class PPOConfig:
     """Observation keys normalised when norm_obs (see padai.model.normalize.NORMALISABLE)."""
     async_envs: bool = True
     """Environments in subprocesses (AsyncVectorEnv, spawn) rather than in this process."""
-    eval_every: int = 50_000
+    eval_every: int = 10_000
     """Environment steps between evaluations of the deterministic policy (0: only at the
-    end)."""
+    end). At the 40-70 steps/s of the shipped policies' runs on a CPU (models/*/TRAINING.md),
+    every 2 to 4 minutes: a run of minutes is evaluated along the way, and an evaluation
+    (eval_episodes episodes, seconds) costs a few percent of it."""
     eval_episodes: int = 10
     """Episodes per evaluation."""
     eval_seed: int = 1_000_000
@@ -194,9 +197,11 @@ def compute_gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, agent: ActorCritic, normalizer: ObsNormalizer,
                     buf: RolloutBuffer, next_obs: Obs, stats: EpisodeStats, update_norm: bool,
-                    device: str | torch.device) -> Obs:
+                    device: str | torch.device,
+                    on_step: Callable[[int], None] | None = None) -> Obs:
     """Fill `buf` with num_steps steps of every env from `next_obs` (normalised); returns the
-    (normalised) observation that follows the last step."""
+    (normalised) observation that follows the last step. `on_step(k)`: called after the k-th
+    step (1-based) of the vector env."""
     for step in range(buf.rewards.shape[0]):
         for key, value in next_obs.items():
             buf.obs[key][step] = value
@@ -224,6 +229,8 @@ def collect_rollout(envs: gym.vector.VectorEnv, agent: ActorCritic, normalizer: 
         if update_norm:
             normalizer.update(raw_t)
         next_obs = normalizer(raw_t)
+        if on_step is not None:
+            on_step(step + 1)
     return next_obs
 
 
@@ -326,9 +333,18 @@ def _crossed(every: int, step: int, batch: int) -> bool:
     return every > 0 and step // every > (step - batch) // every
 
 
+# What `train` reads from the checkpoint it resumes.
+RESUME_KEYS = ('model', 'optimizer', 'obs_norm', 'obs_norm_keys', 'obs_shapes', 'policy_config',
+               'global_step', 'update', 'torch_rng_state', 'eval', 'best_eval')
+
+
 def _check_resumable(ckpt: dict, path: Path, obs_shapes: dict, policy_cfg: PolicyConfig,
                      norm_keys: list[str]) -> None:
     """A checkpoint can be resumed only into the same model, observation and normalisation."""
+    missing = [key for key in RESUME_KEYS if key not in ckpt]
+    if missing:
+        raise ValueError(f'{path}: a checkpoint without {", ".join(missing)}, which resuming '
+                         'needs')
     if {k: tuple(v) for k, v in ckpt['obs_shapes'].items()} != obs_shapes:
         raise ValueError(f'{path}: trained on observation shapes {ckpt["obs_shapes"]}, the '
                          f'environment gives {obs_shapes}')
@@ -350,7 +366,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
           policy_cfg: PolicyConfig = PolicyConfig(), resume: Path | None = None,
           env_meta: Mapping[str, Any] | None = None,
           progress: Callable[[int, dict[str, float]], None] | None = None,
-          pretrain: Callable[[ActorCritic], dict[str, float]] | None = None) -> TrainResult:
+          pretrain: Callable[[ActorCritic], dict[str, float]] | None = None,
+          on_step: Callable[[int], None] | None = None) -> TrainResult:
     """Train the actor-critic with PPO on environments from `make_env` (a picklable zero-
     argument factory); write scalars, checkpoints and the training curve under `out_dir`.
 
@@ -360,7 +377,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
     called after every update with (global_step, scalars), eval/* included after an
     evaluation. `pretrain`: called with the fresh actor-critic before the first rollout (not on
     resume), e.g. behaviour cloning (`padai.learning.teacher.kickstart`); its scalars are logged at
-    step 0.
+    step 0. `on_step`: called after every step of the vector env with the environment steps
+    so far (the rollout's included), e.g. to move a progress bar between updates.
     """
     if pretrain is not None and resume is None and cfg.norm_obs:
         raise ValueError('pretrain: not with norm_obs (the cloning sees raw observations)')
@@ -415,7 +433,7 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             key = (last_eval['eval/success_rate'], last_eval['eval/return'])
             if best_eval is None or key > best_eval:
                 best_eval = key
-                checkpoint(out_dir / 'best.pt')
+                checkpoint(out_dir / BEST_CHECKPOINT)
             return last_eval
 
         if pretrain is not None and resume is None:
@@ -430,6 +448,9 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
         stats = EpisodeStats(cfg.num_envs)
         start_time, start_step = time.monotonic(), global_step
 
+        def rollout_step(k: int) -> None:  # after the k-th vector step of this rollout
+            on_step(global_step + k * cfg.num_envs)
+
         while global_step + cfg.batch_size <= cfg.total_steps:
             # Anneal the learning rate by the fraction of the run still to go.
             lr = cfg.learning_rate * (1.0 - global_step / cfg.total_steps if cfg.anneal_lr
@@ -437,7 +458,8 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             optimizer.param_groups[0]['lr'] = lr
 
             next_obs = collect_rollout(envs, agent, normalizer, buf, next_obs, stats,
-                                       cfg.norm_obs, device)
+                                       cfg.norm_obs, device,
+                                       None if on_step is None else rollout_step)
             with torch.no_grad():
                 next_value = agent.value(next_obs)
             advantages, returns = compute_gae(buf.rewards, buf.values, buf.dones,
@@ -454,17 +476,17 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             if _crossed(cfg.eval_every, global_step, cfg.batch_size) or at_end:
                 scalars.update(run_eval())
                 if cfg.checkpoint_every == 0:
-                    checkpoint(out_dir / 'checkpoints' / f'step_{global_step:09d}.pt')
+                    checkpoint(step_checkpoint(out_dir, global_step))
             if _crossed(cfg.checkpoint_every, global_step, cfg.batch_size):
-                checkpoint(out_dir / 'checkpoints' / f'step_{global_step:09d}.pt')
+                checkpoint(step_checkpoint(out_dir, global_step))
             log.add(global_step, scalars)
             if progress is not None:
                 progress(global_step, scalars)
 
-        last = checkpoint(out_dir / 'last.pt')
+        last = checkpoint(out_dir / LAST_CHECKPOINT)
         log.close()
-        png = plot_training_curve(log.csv_path, out_dir / 'training_curve.png')
-        best = out_dir / 'best.pt'
+        png = plot_training_curve(log.csv_path, out_dir / CURVE_PNG)
+        best = out_dir / BEST_CHECKPOINT
         return TrainResult(global_step, last, best if best.exists() else None, log.csv_path,
                            png, last_eval)
     finally:

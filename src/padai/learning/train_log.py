@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -21,6 +21,7 @@ import numpy as np
 
 CSV_NAME = 'scalars.csv'
 CSV_COLUMNS = ('step', 'wall_s', 'tag', 'value')
+TB_DIR = 'tb'  # TensorBoard's event files, events.out.tfevents.*
 
 
 def outcome_name(value: Any) -> str:
@@ -88,8 +89,43 @@ class EpisodeStats:
         return out
 
 
+@dataclass
+class RecentEpisodes:
+    """How many episodes finished in all, and the success and collision rates and the mean
+    return of the most recent ones (about `window`, whole PPO updates of them), from each
+    update's charts/* (`EpisodeStats.scalars`: the episodes finished since the update before).
+    For the progress line of `padai train`."""
+
+    window: int = 100
+    episodes: int = 0
+    # One entry per update that finished episodes: (episodes, successes, collisions, return sum).
+    _updates: deque[tuple[int, float, float, float]] = field(default_factory=deque,
+                                                            init=False, repr=False)
+
+    def add(self, scalars: Mapping[str, float]) -> None:
+        """Fold in one update's scalars."""
+        n = int(scalars.get('charts/episodes', 0))
+        if n == 0:
+            return
+        self.episodes += n
+        self._updates.append((n, n * scalars['charts/success_rate'],
+                              n * scalars['charts/collision_rate'],
+                              n * scalars['charts/episodic_return']))
+        while sum(u[0] for u in self._updates) - self._updates[0][0] >= self.window:
+            self._updates.popleft()
+
+    def text(self) -> str:
+        """'E episodes, success S%, collision C%, return R' ('-' before any episode ended)."""
+        if not self._updates:
+            return f'{self.episodes} episodes, success -, collision -, return -'
+        n, success, collision, ret = (sum(column) for column in zip(*self._updates))
+        return (f'{self.episodes} episodes, success {success / n:.0%}, collision '
+                f'{collision / n:.0%}, return {ret / n:.2f}')
+
+
 class ScalarLog:
-    """Writes scalars to `<out_dir>/scalars.csv` and, if `tensorboard`, to `<out_dir>/tb`."""
+    """Writes scalars to `<out_dir>/scalars.csv` and, if `tensorboard`, to `<out_dir>/tb`;
+    appends to a CSV that is there, and adds an event file beside those in tb/."""
 
     def __init__(self, out_dir: Path, tensorboard: bool = True):
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -103,7 +139,7 @@ class ScalarLog:
         self._tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
-            self._tb = SummaryWriter(str(out_dir / 'tb'))
+            self._tb = SummaryWriter(str(out_dir / TB_DIR))
 
     def add(self, step: int, scalars: Mapping[str, float]) -> None:
         """Record every finite scalar at environment step `step`."""
@@ -123,6 +159,14 @@ class ScalarLog:
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+
+
+def log_files(out_dir: Path) -> list[Path]:
+    """The files a ScalarLog writes in `out_dir` that are there: the CSV and the event files."""
+    out_dir = Path(out_dir)
+    csv_path = out_dir / CSV_NAME
+    events = sorted((out_dir / TB_DIR).glob('events.out.tfevents.*'))
+    return ([csv_path] if csv_path.is_file() else []) + events
 
 
 def read_scalars(csv_path: Path) -> dict[str, tuple[list[int], list[float]]]:

@@ -17,7 +17,7 @@ import abc
 import numpy as np
 
 from padai.decision.trajectory import Trajectory
-from padai.planners.emp import EmPlanner
+from padai.planners.emp import EmParams, EmPlanner
 from padai.prediction.predictor import Prediction
 from padai.types import GroundTruth, Observation, ObservedAgent
 from padai.world.scenario import Scenario
@@ -70,15 +70,22 @@ class RoutePredictor:
         return out
 
 
+# The oracle keeps wider margins than EMP (1 m and 3 m): with every agent known it can afford
+# them, and a scripted actor that does not brake punishes a thin pass-first (measured on the
+# validation seeds 2000-2099 of benchmark v2's T-intersection: 7 collisions with EMP's margins,
+# none with these).
+ORACLE_PARAMS = EmParams(st_long_buffer_m=4.0, overtake_gap_m=10.0)
+
+
 class OracleEmPlanner(GroundTruthPlanner):
-    """EMP on every agent's true state, predicted along its true route (a reference, not a
-    competitor)."""
+    """EMP on every agent's true state, predicted along its true route, with wider margins
+    (`ORACLE_PARAMS`; a reference, not a competitor)."""
 
     name = 'oracle_emp'
 
-    def __init__(self):
+    def __init__(self, params: EmParams = ORACLE_PARAMS):
         self.predictor = RoutePredictor()
-        self.emp = EmPlanner(predictor=self.predictor)
+        self.emp = EmPlanner(params, predictor=self.predictor)
 
     def reset(self, scenario: Scenario) -> None:
         self.emp.reset(scenario)

@@ -33,8 +33,11 @@ from padai.world.scenario import load_scenario, Scenario
 
 
 def crossroad_four_agents() -> Scenario:
-    """The crossroad with a `four` mode: the `both` pair and a second pair 3-5 s later."""
-    sc = load_scenario('crossroad')
+    """The crossroad with a `four` mode: the `both` pair and a second pair 3-5 s later.
+
+    Benchmark v1's file, whose agents are on the road from the start (v2's appear at their
+    triggers): the heavier case, and the one the simulator's speed target was set on."""
+    sc = load_scenario('v1/crossroad')
     both = sc.modes['both']
     later = tuple(dataclasses.replace(
         a, name=f'{a.name}_2', arrival=dataclasses.replace(a.arrival, offset_s=(3.0, 5.0)))

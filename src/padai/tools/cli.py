@@ -92,7 +92,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from padai.tools.report import make_report
 
-    for path in make_report(args.results, args.out, figures=args.figures):
+    for path in make_report(args.results, args.out, figures=args.figures,
+                            trigger_figures=args.trigger_figures):
         print(f'wrote {path}')
     return 0
 
@@ -237,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('-o', '--out', type=Path, default=Path('out/report'))
     p.add_argument('--figures', type=int, default=None, help='figures of the first N episodes '
                    'of each file (default: the first episode of each outcome)')
+    p.add_argument('--trigger-figures', action='store_true', help='also, per file, the first '
+                   'collision with a hidden agent timed at its trigger (benchmark v2), with the '
+                   'visible region at the trigger')
     p.set_defaults(fn=cmd_report)
 
     p = sub.add_parser('train', help='train the Pad-AI policy with PPO on one scenario')

@@ -12,6 +12,10 @@ agents dashed red at those moments) and the ego's speed over time below it. A re
 no trajectories, so each chosen episode is re-run in-process from (scenario file, planner,
 checkpoint, mode, seed), which the simulator reproduces bit for bit. Chosen by default: the first
 episode of each outcome in each results file; with `--figures N`, its first N episodes.
+
+With `--trigger-figures` (benchmark v2), per results file also the first collision with a hidden
+agent timed at its trigger, the visible region at the trigger drawn strong: what the ego could
+see when the agent started (`figures/trigger_*.png`).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from padai.evaluation.evaluate import load_results
 from padai.evaluation.reproduce import recorded_scenario
 from padai.evaluation.rollout import run_episode
 from padai.planners import make_planner
-from padai.sim.simulator import EpisodeRecord, Simulator
+from padai.sim.simulator import EpisodeRecord, Simulator, Triggered
 from padai.tools.render import draw_map, EGO, HIDDEN, save, SEEN, VISIBLE
 from padai.world.geometry import box_corners_one
 from padai.world.scenario import load_scenario
@@ -168,9 +172,10 @@ def _view(sim: Simulator, record: EpisodeRecord, snaps: list[int]) -> tuple[tupl
 
 
 def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = '',
-                 snapshot_s: float = 1.5) -> Path:
+                 snapshot_s: float = 1.5, mark: Triggered | None = None) -> Path:
     """A PNG of one recorded episode: top-down scene with snapshots every `snapshot_s` [s]
-    (ego footprint, faint visible region, observed/hidden agents), ego speed below."""
+    (ego footprint, faint visible region, observed/hidden agents), ego speed below. With
+    `mark`, the step of that trigger is a snapshot too, its visible region drawn strong."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -181,6 +186,10 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     snaps = list(range(0, len(steps), every))
     if snaps[-1] != len(steps) - 1:
         snaps.append(len(steps) - 1)
+    marked = None
+    if mark is not None:
+        marked = min(range(len(steps)), key=lambda k: abs(steps[k].t_s - mark.t_s))
+        snaps = sorted(set(snaps) | {marked})
     xlim, ylim = _view(sim, record, snaps)
     # Size the scene's panel to its aspect, so a long straight road is not a strip in white.
     scene_h = float(np.clip(10.0 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 2.0, 6.5))
@@ -198,9 +207,14 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     for n, k in enumerate(snaps):
         st = steps[k]
         last = k == len(steps) - 1
-        ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.06,
-                                edgecolor=VISIBLE, lw=0.5, zorder=3,
-                                label=label('visible region')))
+        if k == marked:
+            ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.3,
+                                    edgecolor=VISIBLE, lw=1.2, zorder=3,
+                                    label=f'visible region at the trigger ({st.t_s:.1f} s)'))
+        else:
+            ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.06,
+                                    edgecolor=VISIBLE, lw=0.5, zorder=3,
+                                    label=label('visible region')))
         fade = 0.35 + 0.65 * n / max(1, len(snaps) - 1)
         e = st.ego
         ax.add_patch(MplPolygon(box_corners_one(e.x_m, e.y_m, e.yaw_rad, spec.length_m,
@@ -248,12 +262,37 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     return save(fig, out)
 
 
-def make_report(files: list[Path], out_dir: Path, figures: int | None = None) -> list[Path]:
+def trigger_collision(results: dict) -> tuple[dict, Simulator, EpisodeRecord, Triggered] | None:
+    """The first collision of `results` with an agent timed at its trigger and not `untimed`
+    (it started hidden, where the benchmark placed it), re-run: (run, sim, record, trigger)."""
+    for run in results['runs']:
+        if run['outcome'] != 'collision' or run.get('untimed', True):
+            continue
+        sim, record = replay(results, run)
+        hit = record.reason.removeprefix('collision with agent ')
+        for tr in record.triggers:
+            if str(tr.agent_id) == hit and not tr.untimed:
+                return run, sim, record, tr
+    return None
+
+
+def make_report(files: list[Path], out_dir: Path, figures: int | None = None,
+                trigger_figures: bool = False) -> list[Path]:
     """Table and figures for `files` into `out_dir`; the paths written."""
     out_dir = Path(out_dir)
     cells = gather(files)
     written = write_table(cells, out_dir)
     for _, res in cells.values():
+        found = trigger_collision(res) if trigger_figures else None
+        if found:
+            run, sim, record, tr = found
+            name = (f'trigger_{res["planner"]}_{res["scenario"]}_{run["index"]:03d}_'
+                    f'{run["mode"]}_seed{run["seed"]}.png')
+            written.append(draw_episode(
+                sim, record, out_dir / 'figures' / name, mark=tr,
+                title=(f'{planner_label(res)} / {res["scenario"]} / {run["mode"]} / seed '
+                       f'{run["seed"]}: agent {tr.agent_id} starts hidden at '
+                       f'{tr.t_s:.1f} s')))
         for run in choose_runs(res, figures):
             sim, record = replay(res, run)
             name = (f'{res["planner"]}_{res["scenario"]}_{run["index"]:03d}_{run["mode"]}_seed'

@@ -37,7 +37,7 @@ class Agent:
     a_mps2: float = 0.0
     active: bool = False
     finished: bool = False
-    committed: bool = False  # a yielding driver that has passed its stop line
+    committed: bool = False  # a yielding driver that has passed its stop line free to go
     conflict_s_m: float | None = None  # where its route crosses the ego route (own s)
     ego_conflict_s_m: float | None = None  # the same place as ego route s
     speed_profile: list[float] | None = None  # curve_speed_profile of its route, per vertex
@@ -323,11 +323,14 @@ class Traffic:
                        for j, b in enumerate(bodies) if j != i]
             gap, v_lead = _leader_gap(ag, others)
             if ag.spec.yielding and not ag.committed:
+                # It commits when it reaches its stop line free to go; one that overshoots
+                # the line while it must wait stops where it is.
                 stop_gap = ag.spec.stop_line_s_m - (ag.s_m + 0.5 * ag.spec.length_m)
-                if stop_gap <= 0.0:
+                wait = self._must_wait(ag, ego_route_s, ego_v, ego_dims[0])
+                if stop_gap <= 0.0 and not wait:
                     ag.committed = True
-                elif self._must_wait(ag, ego_route_s, ego_v, ego_dims[0]) and stop_gap < gap:
-                    gap, v_lead = stop_gap, 0.0
+                elif wait and stop_gap < gap:
+                    gap, v_lead = max(stop_gap, 0.0), 0.0
             accels.append(idm_accel(ag.v_mps, ag.desired_speed_here(), gap, ag.v_mps - v_lead,
                                     ag.spec.idm))
         for ag, acc in zip(act, accels):

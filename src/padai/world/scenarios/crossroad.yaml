@@ -2,7 +2,7 @@
 # from the right (northbound) emerge from behind them.
 name: crossroad
 description: Four-way crossing with buildings on every corner; cars emerge from either side.
-timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
+timing: trigger                   # benchmark v2: hidden agents timed at a trigger (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 25.0
 sensor:
@@ -56,7 +56,8 @@ modes:
         name: from_left
         route: [south]
         desired_speed_mps: [8.0, 15.0]
-        arrival: {offset_s: [-1.0, 1.0]}
+        reactive: false                 # a scripted actor: never brakes for the ego
+        arrival: {offset_s: [-1.0, 1.0], trigger_within_m: [25.0, 40.0]}
   right:
     description: one car from the right
     agents:
@@ -64,11 +65,12 @@ modes:
         name: from_right
         route: [north]
         desired_speed_mps: [8.0, 15.0]
-        arrival: {offset_s: [-1.0, 1.0]}
+        reactive: false
+        arrival: {offset_s: [-1.0, 1.0], trigger_within_m: [25.0, 40.0]}
   both:
     description: a car from the left, then one from the right
     agents:
       - <<: *from_left
-        arrival: {offset_s: [-1.5, 0.5]}
+        arrival: {offset_s: [-1.5, 0.5], trigger_within_m: [25.0, 40.0]}
       - <<: *from_right
-        arrival: {offset_s: [0.0, 2.0]}
+        arrival: {offset_s: [0.0, 2.0], trigger_within_m: [25.0, 40.0]}

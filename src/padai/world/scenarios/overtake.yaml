@@ -2,11 +2,15 @@
 # hides both the ego's lane and the opposing lane ahead of it; oncoming cars may be behind it.
 name: overtake
 description: Undivided two-lane road; a slow truck hides oncoming traffic.
-timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
+timing: trigger                   # benchmark v2: hidden agents timed at a trigger (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 60.0
 sensor:
-  range_m: 100.0
+  # 50 m (benchmark v1: 100 m). Once the ego edges ~1 m out it sees the opposing lane to the
+  # sensor's range; at 100 m an oncoming car is seen ~3.7 s (closing at ~27 m/s) before it
+  # arrives, enough for any planner to abort, so the hidden car never met EMP (3 % collisions
+  # on seeds 1000-1099). At 50 m the ego alongside the truck cannot get back in time.
+  range_m: 50.0
   mount_x_m: 1.0
 lanes:
   - id: east            # the ego lane, x from -50 to 500 at y = 0
@@ -47,17 +51,18 @@ modes:
         name: oncoming
         route: [west]
         desired_speed_mps: [8.0, 15.0]
-        arrival: {at_s_m: 440.0, offset_s: [-3.0, 3.0]}   # at x = 60, mid-overtake
+        reactive: false                 # a scripted actor: never brakes for the ego
+        arrival: {at_s_m: 440.0, offset_s: [-3.0, 3.0], trigger_within_m: [35.0, 50.0]}
   late:
     description: an oncoming car hidden behind the truck arrives as the overtake ends
     agents:
       - <<: *oncoming
-        arrival: {at_s_m: 440.0, offset_s: [3.0, 9.0]}
+        arrival: {at_s_m: 440.0, offset_s: [3.0, 9.0], trigger_within_m: [35.0, 50.0]}
   several:
     description: two oncoming cars, one after the other
     agents:
       - <<: *oncoming
-        arrival: {at_s_m: 440.0, offset_s: [-6.0, 0.0]}
+        arrival: {at_s_m: 440.0, offset_s: [-3.0, 0.0], trigger_within_m: [35.0, 50.0]}
       - <<: *oncoming
         name: oncoming_2
-        arrival: {at_s_m: 440.0, offset_s: [2.0, 8.0]}
+        arrival: {at_s_m: 440.0, offset_s: [2.0, 8.0], trigger_within_m: [35.0, 50.0]}

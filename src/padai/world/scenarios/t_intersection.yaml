@@ -3,7 +3,7 @@
 # A car from the side road turns left across the ego lane.
 name: t_intersection
 description: Ego drives through a T-junction; buildings hide the side road on the right.
-timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
+timing: trigger                   # benchmark v2: hidden agents timed at a trigger (ArrivalSpec)
 dt_s: 0.1
 timeout_s: 25.0
 sensor:
@@ -61,17 +61,19 @@ modes:
         name: side_car
         route: [side_in, side_left]
         desired_speed_mps: [8.0, 15.0]
-        arrival: {offset_s: [-1.5, 0.5]}
+        reactive: false                 # a scripted actor: never brakes for the ego
+        arrival: {offset_s: [-1.0, 0.3], trigger_within_m: [25.0, 40.0]}
   late:
     description: a car emerges just after the ego would have passed and does not yield
     agents:
       - <<: *side
-        arrival: {offset_s: [-0.5, 1.5]}
+        arrival: {offset_s: [-0.5, 1.5], trigger_within_m: [25.0, 40.0]}
   yielding:
     description: a car emerges and waits at its stop line while the ego is close
     agents:
       - <<: *side
-        arrival: {offset_s: [-1.0, 1.0]}
+        arrival: {offset_s: [-1.0, 1.0], trigger_within_m: [25.0, 40.0]}
+        reactive: true                  # it looks at the ego: it waits at its stop line
         yielding: true
         stop_line_s_m: 114.0
         gap_acceptance_s: 4.0

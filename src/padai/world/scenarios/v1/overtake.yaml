@@ -1,0 +1,63 @@
+# Two-lane overtake: an undivided road, one lane each way. A slow truck ahead in the ego lane
+# hides both the ego's lane and the opposing lane ahead of it; oncoming cars may be behind it.
+name: overtake
+description: Undivided two-lane road; a slow truck hides oncoming traffic.
+timing: reset                     # benchmark v1: hidden agents timed at the start (ArrivalSpec)
+dt_s: 0.1
+timeout_s: 60.0
+sensor:
+  range_m: 100.0
+  mount_x_m: 1.0
+lanes:
+  - id: east            # the ego lane, x from -50 to 500 at y = 0
+    centerline: [[-50.0, 0.0], [500.0, 0.0]]
+    width_m: 3.5
+    speed_limit_mps: 15.0
+  - id: west            # the opposing lane
+    centerline: [[500.0, 3.5], [-50.0, 3.5]]
+    width_m: 3.5
+    speed_limit_mps: 15.0
+ego:
+  route: [east]
+  start_s_m: 50.0                 # x = 0
+  start_speed_mps: [10.0, 12.0]
+  goal_s_m: 250.0                 # x = 200
+  lateral_offset_range_m: [0.0, 3.5]
+  limits: &limits
+    accel_max_mps2: 3.5
+    brake_max_mps2: 8.0
+    curvature_max_1pm: 0.2
+    fallback_decel_mps2: 4.0
+agents:
+  - name: truck
+    class: truck
+    route: [east]
+    length_m: 12.0
+    width_m: 2.5
+    start_s_m: [72.0, 80.0]       # centre 22-30 m ahead of the ego
+    desired_speed_mps: [4.0, 6.0]
+modes:
+  none:
+    description: no oncoming vehicle
+    agents: []
+  early:
+    description: an oncoming car hidden behind the truck meets the overtaking ego
+    agents:
+      - &oncoming
+        name: oncoming
+        route: [west]
+        desired_speed_mps: [8.0, 15.0]
+        arrival: {at_s_m: 440.0, offset_s: [-3.0, 3.0]}   # at x = 60, mid-overtake
+  late:
+    description: an oncoming car hidden behind the truck arrives as the overtake ends
+    agents:
+      - <<: *oncoming
+        arrival: {at_s_m: 440.0, offset_s: [3.0, 9.0]}
+  several:
+    description: two oncoming cars, one after the other
+    agents:
+      - <<: *oncoming
+        arrival: {at_s_m: 440.0, offset_s: [-6.0, 0.0]}
+      - <<: *oncoming
+        name: oncoming_2
+        arrival: {at_s_m: 440.0, offset_s: [2.0, 8.0]}
