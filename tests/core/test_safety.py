@@ -135,3 +135,41 @@ def test_stopping_trajectory_brakes_to_a_standstill_along_its_placement():
     assert (traj.a_mps2[:15] == -4.0).all() and (traj.a_mps2[15:] == 0.0).all()
     with pytest.raises(ValueError, match='deceleration > 0'):
         stopping_trajectory(0.0, 6.0, 0.0, along_x)
+
+
+def _crossing_zone_whole_ray(path, d_ego, pred, look_m):
+    """The crossing zone as it was computed before the chunked projection: the whole ray."""
+    c, s = np.cos(pred.yaw_rad[0]), np.sin(pred.yaw_rad[0])
+    ray = np.arange(0.0, look_m, 0.5)
+    s_r, d_r = path.project(np.stack([pred.x_m[0] + c * ray, pred.y_m[0] + s * ray], axis=1))
+    side = np.sign(d_r - d_ego)
+    change = np.flatnonzero(side[:-1] * side[1:] <= 0)
+    if len(change) == 0:
+        return None
+    k = int(change[0])
+    w = (d_ego - d_r[k]) / (d_r[k + 1] - d_r[k]) if d_r[k + 1] != d_r[k] else 0.0
+    return float(s_r[k] + w * (s_r[k + 1] - s_r[k]))
+
+
+@pytest.mark.parametrize('name', ['t_intersection', 'crossroad', 'overtake'])
+def test_the_chunked_crossing_zone_equals_the_whole_ray(name):
+    """Same float for every start, heading and look distance, crossing or not, including
+    crossings at chunk boundaries."""
+    from padai.decision.safety import _crossing_zone
+    from padai.prediction.predictor import Prediction
+    from padai.world.road import build_road
+
+    sc = load_scenario(name)
+    path = build_road(sc).route_path
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(300):
+        x, y = path.position(rng.uniform(0.0, path.length), rng.uniform(-40.0, 40.0))
+        yaw = rng.uniform(-np.pi, np.pi)
+        pred = Prediction(1, np.zeros(1), np.array([x]), np.array([y]), np.array([yaw]),
+                          np.array([10.0]), 4.5, 1.8)
+        d_ego, look = rng.uniform(-2.0, 2.0), float(rng.choice([0.5, 12.0, 12.5, 60.0]))
+        want = _crossing_zone_whole_ray(path, d_ego, pred, look)
+        assert _crossing_zone(path, d_ego, pred, look) == want
+        found += want is not None
+    assert found > 30

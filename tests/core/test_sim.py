@@ -213,3 +213,17 @@ def test_hidden_agents_are_dangerous_for_the_blind_ego():
             hits = sum(run_episode(sim, ConstantSpeedPlanner(), mode, seed).outcome
                        is Outcome.COLLISION for seed in range(10))
             assert hits >= 2, (name, mode, hits)
+
+
+def test_a_trajectory_changed_in_place_after_it_passed_is_checked_again():
+    """The simulator checks a reused trajectory's shape once (`Simulator._check`), its timing
+    at every step; writing into its arrays afterwards is seen, as a fresh one would be."""
+    sim = Simulator(load_scenario('crossroad'))
+    obs = sim.reset('none', 0)
+    short = hold(obs, horizon=0.3)  # covers [0, 0.3] s
+    assert [sim.step(short).refused for _ in range(3)] == [None, None, None]
+    assert sim.step(short).refused.startswith('trajectory covers')  # now 0.3 s: too short
+    traj = hold(sim.step(None).observation, horizon=3.0)
+    assert sim.step(traj).refused is None
+    traj.v_mps[10:] = -1.0  # reversing, written into the arrays it passed with
+    assert sim.step(traj).refused == 'trajectory reverses (negative speed)'

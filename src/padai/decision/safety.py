@@ -56,14 +56,20 @@ def _crossing_zone(path: Polyline, d_ego: float, pred: Prediction, look_m: float
     c, s = math.cos(pred.yaw_rad[0]), math.sin(pred.yaw_rad[0])
     ray = np.arange(0.0, look_m, 0.5)  # [M]
     pts = np.stack([pred.x_m[0] + c * ray, pred.y_m[0] + s * ray], axis=1)
-    s_r, d_r = path.project(pts)
-    side = np.sign(d_r - d_ego)
-    change = np.flatnonzero(side[:-1] * side[1:] <= 0)
-    if len(change) == 0:
-        return None
-    k = int(change[0])
-    w = (d_ego - d_r[k]) / (d_r[k + 1] - d_r[k]) if d_r[k + 1] != d_r[k] else 0.0
-    return float(s_r[k] + w * (s_r[k + 1] - s_r[k]))
+    # Projected a chunk at a time (each point's projection is its own), stopping at the first
+    # crossing: most agents cross within the first chunks.
+    for lo in range(0, len(pts) - 1, _ZONE_CHUNK):
+        s_r, d_r = path.project(pts[lo:lo + _ZONE_CHUNK + 1])  # one point of overlap
+        side = np.sign(d_r - d_ego)
+        change = np.flatnonzero(side[:-1] * side[1:] <= 0)
+        if len(change):
+            k = int(change[0])
+            w = (d_ego - d_r[k]) / (d_r[k + 1] - d_r[k]) if d_r[k + 1] != d_r[k] else 0.0
+            return float(s_r[k] + w * (s_r[k + 1] - s_r[k]))
+    return None
+
+
+_ZONE_CHUNK = 24  # ray points per projection in _crossing_zone (12 m)
 
 
 class SafetyMechanism:

@@ -107,6 +107,20 @@ def stopping_trajectory(t0_s: float, v0_mps: float, decel_mps2: float, place: Pl
     return Trajectory(t0_s + tau, x, y, yaw, v, np.where(tau < t_stop, -decel_mps2, 0.0))
 
 
+def check_timing(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
+                 start_tolerance_m: float = 1.0) -> str | None:
+    """The part of `check_trajectory` that depends on the moment: `traj` (of valid shape)
+    must cover [now, now + dt] and start within `start_tolerance_m` of the ego."""
+    if traj.t_s[0] > now_s + 1e-6 or traj.t_s[-1] < now_s + dt_s - 1e-6:
+        return (f'trajectory covers [{traj.t_s[0]:.3f}, {traj.t_s[-1]:.3f}] s, not '
+                f'[{now_s:.3f}, {now_s + dt_s:.3f}] s')
+    x0, y0, _, _ = traj.sample(now_s)
+    gap = float(np.hypot(x0 - ego_xy[0], y0 - ego_xy[1]))
+    if gap > start_tolerance_m:
+        return f'trajectory starts {gap:.2f} m from the ego (tolerance {start_tolerance_m} m)'
+    return None
+
+
 def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
                      limits: VehicleLimits, start_tolerance_m: float = 1.0) -> str | None:
     """Why the ego must not follow `traj` from time `now_s`, or None when it may.
@@ -126,13 +140,9 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
     dt = np.diff(traj.t_s)
     if (dt <= 0.0).any():
         return 'trajectory time is not strictly increasing'
-    if traj.t_s[0] > now_s + 1e-6 or traj.t_s[-1] < now_s + dt_s - 1e-6:
-        return (f'trajectory covers [{traj.t_s[0]:.3f}, {traj.t_s[-1]:.3f}] s, not '
-                f'[{now_s:.3f}, {now_s + dt_s:.3f}] s')
-    x0, y0, _, _ = traj.sample(now_s)
-    gap = float(np.hypot(x0 - ego_xy[0], y0 - ego_xy[1]))
-    if gap > start_tolerance_m:
-        return f'trajectory starts {gap:.2f} m from the ego (tolerance {start_tolerance_m} m)'
+    why = check_timing(traj, now_s, dt_s, ego_xy, start_tolerance_m)
+    if why is not None:
+        return why
     if (traj.v_mps < -1e-6).any():
         return 'trajectory reverses (negative speed)'
     accel = np.diff(traj.v_mps) / dt

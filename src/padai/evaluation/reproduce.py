@@ -34,7 +34,7 @@ class Comparison:
 def recorded_scenario(results: dict) -> str:
     """The scenario file that made `results`: the recorded path where it exists, else the
     shipped file at the same place under a `scenarios/` folder (the recorded path may be
-    another checkout's: `.../scenarios/v2/crossroad.yaml` is the shipped `v2/crossroad`)."""
+    another checkout's: `.../scenarios/v1/crossroad.yaml` is the shipped `v1/crossroad`)."""
     path = Path(results['scenario_file'])
     if path.is_file():
         return str(path)

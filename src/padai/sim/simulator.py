@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from padai.decision.trajectory import check_trajectory, Trajectory
+from padai.decision.trajectory import check_timing, check_trajectory, Trajectory
 from padai.perception.sensor import Perception, PerceptionConfig, sensor_origin, WorldAgents
 from padai.types import EgoState, GroundTruth, Observation, ObservedAgent, Outcome
 from padai.world.geometry import box_corners_one, convex_overlap
@@ -83,6 +83,7 @@ class Simulator:
         # Axis-aligned boxes of the buildings [B, 2, 2], so most steps skip the polygon tests.
         self._building_boxes = self.perception.building_boxes
         self.record: EpisodeRecord | None = None
+        self._shape_ok: bytes | None = None  # the arrays of the last trajectory that passed
 
     # -- episode -------------------------------------------------------------------------------
     def reset(self, mode: str | None = None, seed: int = 0,
@@ -106,6 +107,7 @@ class Simulator:
                                             arrival_bias) for i, spec in enumerate(specs)])
         self.t = 0.0
         self.step_index = 0
+        self._shape_ok = None
         xy = self.road.route_path.position(s0)
         yaw = float(self.road.route_path.heading(s0))
         self.ego = EgoState(0.0, float(xy[0]), float(xy[1]), yaw, v0, 0.0, s0, 0.0)
@@ -122,8 +124,7 @@ class Simulator:
             raise RuntimeError('episode is over; call reset()')
         sc, dt = self.scenario, self.scenario.dt_s
         ego = self.ego
-        refused = ('no trajectory' if trajectory is None else check_trajectory(
-            trajectory, self.t, dt, np.array([ego.x_m, ego.y_m]), sc.ego.limits))
+        refused = 'no trajectory' if trajectory is None else self._check(trajectory)
         self.traffic.step(dt, np.array([ego.x_m, ego.y_m, ego.yaw_rad]),
                           (sc.ego.length_m, sc.ego.width_m), ego.v_mps, ego.s_m)
         self.ego = self._move_ego(trajectory if refused is None else None)
@@ -136,6 +137,21 @@ class Simulator:
         return StepResult(obs, self.outcome, self.reason, refused)
 
     # -- internals -----------------------------------------------------------------------------
+    def _check(self, traj: Trajectory) -> str | None:
+        """`check_trajectory` of `traj` now. A trajectory followed step after step (a motion
+        primitive) has its shape checked once: while its arrays hold the same bytes as when it
+        passed, only the moment-dependent part (`check_timing`) runs again."""
+        ego = self.ego
+        ego_xy = np.array([ego.x_m, ego.y_m])
+        arrays = b''.join(np.ascontiguousarray(a).tobytes() for a in (
+            traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2))
+        if self._shape_ok is not None and self._shape_ok == arrays:
+            return check_timing(traj, self.t, self.scenario.dt_s, ego_xy)
+        why = check_trajectory(traj, self.t, self.scenario.dt_s, ego_xy,
+                               self.scenario.ego.limits)
+        self._shape_ok = arrays if why is None else None
+        return why
+
     def _move_ego(self, traj: Trajectory | None) -> EgoState:
         ego, lim, dt = self.ego, self.scenario.ego.limits, self.scenario.dt_s
         path = self.road.route_path

@@ -1,11 +1,13 @@
 """`make bench`: simulator throughput, visibility latency, planning time and evaluation
 throughput, pinned to one core.
 
-    padai bench [--episodes N] [--eval-episodes M] [--ros-ticks T] [--padai-checkpoint PATH]
+    padai bench [--episodes N] [--env-steps D] [--eval-episodes M] [--ros-ticks T]
+        [--padai-checkpoint PATH]
 
 Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
 visibility and observation for every step); the constant-speed planner that feeds it is timed
-apart. The crossroad is also run with four crossing agents (its `both` mode doubled). Then every
+apart. The crossroad is also run with four crossing agents (its `both` mode doubled). Then the
+learning environment's decisions per second with random actions (D per scenario). Then every
 registered planner that needs no checkpoint is evaluated (`padai.evaluation.evaluate`, one
 worker, M episodes per mode) in every shipped scenario: wall time per plan call (p50, p99) and
 episodes per minute, which on one core is the throughput of one `padai eval` worker. Last, the
@@ -148,6 +150,33 @@ def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
     print('target: decision p99 < 5 ms on one core')
 
 
+def random_decisions(env, rng: np.random.Generator, steps: int) -> None:
+    """`steps` decisions of a `PadaiEnv` with uniform random actions (a `check_env`-style
+    loop), resetting after each episode."""
+    env.reset(seed=int(rng.integers(1 << 31)))
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1.0, 1.0, 2))
+        if terminated or truncated:
+            env.reset()
+
+
+def bench_env(steps: int) -> None:
+    """Print the learning environment's decisions per second with random actions, one env on
+    one core, per scenario (each decision: a primitive run for 1 s under the safety mechanism,
+    ten simulator steps)."""
+    from padai.decision.policy_io import EnvConfig
+    from padai.learning.env import PadaiEnv
+
+    print(f'\nlearning environment, random actions, one env, {steps} decisions per scenario')
+    for name in ('overtake', 't_intersection', 'crossroad'):
+        env, rng = PadaiEnv(EnvConfig(scenario=name)), np.random.default_rng(0)
+        random_decisions(env, rng, 10)  # warm-up
+        t0 = time.perf_counter()
+        random_decisions(env, rng, steps)
+        print(f'{name:<15} {steps / (time.perf_counter() - t0):>7.1f} env steps/s')
+    print('issue 13 baseline: 35-54 env steps/s (target of padai train: 5x its 35-70)')
+
+
 def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
     """The ROS stack in real time (`padai stack up --realtime`, Pad-AI on the crossroad, the
     nodes as processes on every core): wall time from the sim's step to the trajectory
@@ -201,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
               f'{r["step_p50_ms"]:>7.3f}ms {r["step_p99_ms"]:>7.3f}ms {r["vis_p50_ms"]:>6.3f}ms '
               f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
     print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
+    bench_env(args.env_steps)
     bench_planners(args.eval_episodes)
     bench_padai(args.eval_episodes, args.padai_checkpoint)
     if args.ros_ticks > 0:

@@ -302,6 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--episodes', type=int, default=10, help='episodes per mode')
     p.add_argument('--eval-episodes', type=int, default=2,
                    help='episodes per mode for the planner timings')
+    p.add_argument('--env-steps', type=int, default=200,
+                   help='decisions per scenario of the learning-environment timing')
     p.add_argument('--ros-ticks', type=int, default=1000,
                    help='ticks of the ROS real-time latency run (0: skip it)')
     p.add_argument('--padai-checkpoint', default=None,
