@@ -1,6 +1,6 @@
 # The Pad-AI stack as `padai stack up` starts it (format: padai_ros/stack.py's docstring).
 # ${...} are the run's variables, from the command line: scenario, mode, seed, planner,
-# checkpoint, lockstep, rerun, rerun_path, record, python. A parameter that is exactly an unset
+# checkpoint, lockstep, rerun, rerun_path, record, external_planner, python. A parameter that is exactly an unset
 # variable (no --mode, no --checkpoint) is not passed, so the node's own default holds.
 
 orchestrator:
@@ -8,7 +8,9 @@ orchestrator:
   episode_timeout_s: 600.0    # reset -> terminal status, wall clock [s]
   # Each needs a publisher and a subscriber before the first episode (the orchestrator
   # subscribes to the status, ego state and decision topics itself). Not the predictions:
-  # only planner:=padai subscribes to them.
+  # only planner:=padai subscribes to them. With --external-planner the planner node's outputs
+  # are not waited for, but a publisher on /padai/planning/trajectory or
+  # /padai/ego/path_command is (padai_ros/stack.py: PLANNER_OUTPUTS, PLAN_TOPICS).
   connected_topics:
     - /padai/episode/status
     - /padai/ego/state
@@ -36,6 +38,7 @@ nodes:
       use_sim_time: true
   - name: planner
     module: padai_planner.planner_node
+    disabled_if: external_planner   # an outside node plans instead
     parameters:
       planner: ${planner}
       checkpoint: ${checkpoint}

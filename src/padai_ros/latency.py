@@ -7,7 +7,13 @@ stamped with that step arriving, as a subscriber on the same host sees both.
 
 The status is the last message the sim publishes for a step, and the first one a planner cannot
 do without, so this is the latency of the whole perception -> prediction -> planning chain
-plus the transport, as it is in real time (`lockstep:=false`).
+plus the transport, as it is in real time (`lockstep:=false`). An answer is the first
+`padai_msgs/Trajectory` on the trajectory topic or `nav_msgs/Path` on the path command topic
+stamped with the tick (an outside planner may publish either). Those two subscriptions are
+volatile (`qos.PROBE`), as the sim's are: a transient local one would not match an outside node's
+volatile publisher (rclpy's default), which would then answer no tick at all. An outside
+planner may answer the ego state alone, before the status has arrived here: such an answer
+(one that came after the previous tick's status) counts as 0 ms.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from nav_msgs.msg import Path
 from rclpy.node import Node
 
 from padai_msgs import msg as pm
@@ -24,26 +31,37 @@ from padai_ros.convert import nanoseconds
 
 class TickLatency:
     def __init__(self, node: Node, status_topic: str = topics.EPISODE_STATUS,
-                 trajectory_topic: str = topics.TRAJECTORY, keep: int = 100_000):
+                 trajectory_topic: str = topics.TRAJECTORY,
+                 path_topic: str = topics.EXTERNAL_PATH, keep: int = 100_000):
         self.keep = keep
         self.ticks: dict[int, float] = {}  # status stamp [ns] -> wall arrival [s]
         self.latencies_s: list[float] = []
         self.dropped = 0  # ticks of finished episodes that were never answered
+        self.early: set[int] = set()  # stamps [ns] of answers that came before their tick
         node.create_subscription(pm.EpisodeStatus, status_topic, self.on_status, qos.OBSERVER)
-        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory,
-                                 qos.OBSERVER)
+        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory, qos.PROBE)
+        node.create_subscription(Path, path_topic, self.on_trajectory, qos.PROBE)
 
     def on_status(self, msg: pm.EpisodeStatus) -> None:
         if msg.step == 0:  # a new episode: its stamps start again from 0
             self.dropped += len(self.ticks)
             self.ticks.clear()
+        tick_ns = nanoseconds(msg.header.stamp)
+        early = tick_ns in self.early
+        self.early.clear()  # older ones answered nothing (a terminal step, a second topic)
         if msg.outcome == pm.EpisodeStatus.RUNNING and len(self.ticks) < self.keep:
-            self.ticks[nanoseconds(msg.header.stamp)] = time.monotonic()
+            if not early:
+                self.ticks[tick_ns] = time.monotonic()
+            else:
+                self.latencies_s.append(0.0)
 
-    def on_trajectory(self, msg: pm.Trajectory) -> None:
-        sent = self.ticks.pop(nanoseconds(msg.header.stamp), None)
+    def on_trajectory(self, msg: pm.Trajectory | Path) -> None:
+        stamp_ns = nanoseconds(msg.header.stamp)
+        sent = self.ticks.pop(stamp_ns, None)
         if sent is not None:
             self.latencies_s.append(time.monotonic() - sent)
+        else:
+            self.early.add(stamp_ns)
 
     def stats(self) -> dict:
         """Latency percentiles [ms] over the answered ticks; `unanswered`: ticks without a

@@ -11,6 +11,9 @@
   volatile, as rclpy's default publisher, so other stacks' nodes match it as they are.
 - `OBSERVER`: for subscribers that must see every step although they are slow (visualisation,
   probes, tests): STEP's reliability and durability with a deep queue.
+- `PROBE`: for subscribers that must see every message of any publisher, outside nodes'
+  included (the orchestrator, its latency probe): COMMAND's policies (volatile matches a
+  volatile and a transient local publisher alike) with OBSERVER's depth.
 - `CLOCK`: /clock, as ROS 2 publishes it (best effort would also do; reliable keeps replays
   and lockstep exact).
 """
@@ -31,3 +34,4 @@ STEP = _reliable(1, latched=True)  # the same policies as LATCHED; a different r
 CLOCK = _reliable(10, latched=False)
 OBSERVER = _reliable(1000, latched=True)
 COMMAND = _reliable(10, latched=False)
+PROBE = _reliable(1000, latched=False)

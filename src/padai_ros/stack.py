@@ -11,6 +11,12 @@ EpisodeStatus stream until a terminal outcome; its steps, duration and refused s
 from the statuses, its mean speed from the EgoState speeds, its plan times from the
 Decision.compute_time_s of the steps before the terminal one. The results are those of
 `padai eval` (`padai.evaluation.evaluate.assemble_results`, schema version 1, one worker).
+
+With an outside planner (`--external-planner NAME`) the nodes with `disabled_if:
+external_planner` (the shipped planner node) do not run; of `connected_topics` the planner
+node's outputs (`PLANNER_OUTPUTS`) are not waited for, but a publisher on one of
+`PLAN_TOPICS`, the sim's two inputs, is; its Decision messages are optional (no plan times
+without them), and the results name NAME as their planner.
 """
 
 from __future__ import annotations
@@ -30,6 +36,11 @@ from padai_ros import topics
 from padai_ros.stack_file import (DEFAULT_STACK, enabled, load_stack, process_spec, Settings,
                                   variables_of)
 from padai_ros.supervise import DomainLock, Interrupted, NodeCrashed, SignalFlag, Supervisor
+
+# What only the planner node publishes (not waited for when an outside node plans), and the
+# sim's inputs, one of which an outside planner must publish.
+PLANNER_OUTPUTS = (topics.TRAJECTORY, topics.PATH, topics.DECISION, topics.MARKERS)
+PLAN_TOPICS = (topics.TRAJECTORY, topics.EXTERNAL_PATH)
 
 
 class StackError(RuntimeError):
@@ -55,18 +66,21 @@ class EpisodeRunner:
     """
 
     def __init__(self, domain_id: int, settings: Settings, supervisor: Supervisor,
-                 check_signals: Callable[[], None]):
-        self.domain_id, self.settings = domain_id, settings
+                 check_signals: Callable[[], None], external: bool = False):
+        self.domain_id, self.settings, self.external = domain_id, settings, external
         self.supervisor, self.check_signals = supervisor, check_signals
+        self.connected_topics = [t for t in settings.connected_topics
+                                 if not (external and t in PLANNER_OUTPUTS)]
 
     def __enter__(self) -> 'EpisodeRunner':
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
 
         from padai_msgs.msg import Decision, EgoState, EpisodeStatus
         from padai_msgs.srv import ResetEpisode
+        from padai_ros import qos
+        from padai_ros.latency import TickLatency
 
         self._request, self._running = ResetEpisode.Request, EpisodeStatus.RUNNING
         self._outcomes = {EpisodeStatus.SUCCESS: 'success', EpisodeStatus.COLLISION: 'collision',
@@ -77,18 +91,15 @@ class EpisodeRunner:
         self.node = rclpy.create_node('padai_stack')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        # Compatible with the STEP publishers, but a deep queue: no step is lost while the
-        # orchestrator is busy elsewhere.
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
         self.statuses, self.egos, self.decisions = [], [], []
+        # Compatible with the STEP publishers and an outside planner's volatile ones, with a
+        # deep queue: no step is lost while the orchestrator is busy elsewhere.
         self.subscriptions = {
-            topic: self.node.create_subscription(kind, topic, store.append, qos)
+            topic: self.node.create_subscription(kind, topic, store.append, qos.PROBE)
             for topic, kind, store in ((topics.EPISODE_STATUS, EpisodeStatus, self.statuses),
                                        (topics.EGO_STATE, EgoState, self.egos),
                                        (topics.DECISION, Decision, self.decisions))}
         self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
-        from padai_ros.latency import TickLatency
         self.latency = TickLatency(self.node)
         return self
 
@@ -121,7 +132,9 @@ class EpisodeRunner:
         out = [f'node {name} not in the graph' for name in names if name not in graph]
         if not self.reset.service_is_ready():
             out.append(f'service {topics.RESET_EPISODE} not available')
-        for topic in self.settings.connected_topics:
+        if self.external and not any(node.count_publishers(t) for t in PLAN_TOPICS):
+            out.append(f'no publisher on {" or ".join(PLAN_TOPICS)} (the outside planner)')
+        for topic in self.connected_topics:
             own = self.subscriptions.get(topic)
             if own is not None and own.get_publisher_count() == 0:
                 out.append(f'no publisher matched on {topic}')
@@ -204,7 +217,8 @@ def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[l
              wall_s: float) -> dict:
     from padai.evaluation.evaluate import assemble_results, EvalConfig
 
-    config = EvalConfig(args.scenario, args.planner, args.checkpoint, args.episodes, args.seed)
+    config = EvalConfig(args.scenario, args.external_planner or args.planner, args.checkpoint,
+                        args.episodes, args.seed)
     return assemble_results(scenario, config, runs, times, 1, wall_s)
 
 
@@ -221,12 +235,17 @@ def _plan(args: argparse.Namespace):
         raise ValueError(f'--episodes: expected at least 1, got {args.episodes}')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ValueError(f'--domain-id: expected 0..232, got {args.domain_id}')
+    if args.external_planner is not None and args.checkpoint is not None:
+        raise ValueError('--checkpoint: not with --external-planner (no planner node runs)')
+    if args.external_planner == '':
+        raise ValueError("--external-planner: expected a name, got ''")
     stack = load_stack(args.stack or DEFAULT_STACK)
     scenario = load_scenario(args.scenario)
     if args.mode is not None and args.mode not in scenario.modes:
         raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
                           f'{", ".join(scenario.mode_names)})')
-    if args.planner == 'padai' and args.checkpoint is None:  # say which policy runs
+    # Say which policy runs.
+    if args.external_planner is None and args.planner == 'padai' and args.checkpoint is None:
         policy = shipped_policy(scenario.name)
         if policy is None:
             raise ConfigError(f'no shipped policy for {scenario.name} in {models_dir()}; give '
@@ -238,12 +257,21 @@ def _plan(args: argparse.Namespace):
     return stack, scenario, jobs, variables, [n for n in stack.nodes if enabled(n, variables)]
 
 
+def _outside_domain_id() -> int:
+    """The domain an outside planner started from this shell is in: $ROS_DOMAIN_ID, or 0."""
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip() or '0'
+    if not text.isdigit() or not 0 <= int(text) <= 232:
+        raise ValueError(f'ROS_DOMAIN_ID: expected 0..232, got {text!r}')
+    return int(text)
+
+
 def up(args: argparse.Namespace) -> int:
     """`padai stack up`: the whole run; the exit status (0, 1 on failure, 128 + signal)."""
     from padai.evaluation.evaluate import format_summary, write_results
 
     stack, scenario, jobs, variables, nodes = _plan(args)
     lock = (DomainLock(args.domain_id, None) if args.domain_id is not None
+            else DomainLock(_outside_domain_id(), None) if args.external_planner is not None
             else DomainLock.acquire())
     run_dir = Path(tempfile.mkdtemp(prefix='padai-stack-'))
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id), PYTHONUNBUFFERED='1',
@@ -264,7 +292,11 @@ def up(args: argparse.Namespace) -> int:
             except OSError as err:
                 raise StackError(f"node '{node.name}': cannot run {spec.argv[0]}: "
                                  f'{err.strerror}') from None
-        with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check) as runner:
+        with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check,
+                           args.external_planner is not None) as runner:
+            if args.external_planner is not None:
+                _say(f'waiting for the outside planner {args.external_planner!r}: a publisher '
+                     f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
             runner.wait_ready([n.name for n in nodes])
             _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
             runs, times = [], []

@@ -16,6 +16,7 @@ The stack description (YAML; the shipped one is `padai_bringup/config/stack.yaml
         restart: never            # or on-failure: start it again when it exits (max_restarts)
         max_restarts: 3
         enabled_if: record        # run only when this variable is set
+        disabled_if: external_planner       # run only when this variable is not set
 
 `${name}` takes a variable of the run (`VARIABLES`, from the command line). A parameter that is
 exactly one variable keeps its type and is left out (the node's default holds) when the
@@ -44,7 +45,7 @@ from padai_ros.supervise import ProcessSpec
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_STACK = REPO_ROOT / 'padai_bringup' / 'config' / 'stack.yaml'
 VARIABLES = ('scenario', 'mode', 'seed', 'planner', 'checkpoint', 'lockstep', 'rerun',
-             'rerun_path', 'record', 'python')
+             'rerun_path', 'record', 'external_planner', 'python')
 RESTART = ('never', 'on-failure')
 _NODE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 _WHOLE_VARIABLE = re.compile(r'\$\{(\w+)\}$')
@@ -76,6 +77,7 @@ class NodeSpec:
     restart: str
     max_restarts: int
     enabled_if: str | None
+    disabled_if: str | None
 
 
 @dataclass(frozen=True)
@@ -140,12 +142,11 @@ def _node(r: Reader, stack_dir: Path) -> NodeSpec:
     max_restarts = r.number('max_restarts', 3, lo=0, hi=100)
     if max_restarts != int(max_restarts):
         r.fail(r.key('max_restarts'), 'an integer', max_restarts)
-    enabled_if = r.raw('enabled_if', None)
-    if enabled_if is not None:
-        enabled_if = r.string('enabled_if', choices=VARIABLES)
+    conditions = [r.string(key, choices=VARIABLES) if r.raw(key, None) is not None else None
+                  for key in ('enabled_if', 'disabled_if')]
     return NodeSpec(name, command, dict(params.data),
                     tuple(str(stack_dir / p) for p in files), tuple(remap.data.items()),
-                    restart, int(max_restarts), enabled_if)
+                    restart, int(max_restarts), *conditions)
 
 
 def load_stack(path: str | Path) -> Stack:
@@ -190,8 +191,13 @@ def _resolve(value: Any, variables: dict[str, Any]) -> Any:
 
 
 def enabled(node: NodeSpec, variables: dict[str, Any]) -> bool:
-    """Whether the node runs: no condition, or its variable is set (not None, False or '')."""
-    return node.enabled_if is None or variables[node.enabled_if] not in (None, False, '')
+    """Whether the node runs: its `enabled_if` variable, if any, is set (not None, False or
+    ''), and its `disabled_if` variable, if any, is not."""
+    def is_set(name: str) -> bool:
+        return variables[name] not in (None, False, '')
+
+    return ((node.enabled_if is None or is_set(node.enabled_if))
+            and (node.disabled_if is None or not is_set(node.disabled_if)))
 
 
 def process_spec(node: NodeSpec, variables: dict[str, Any], run_dir: Path) -> ProcessSpec:
@@ -221,4 +227,5 @@ def variables_of(args: argparse.Namespace) -> dict[str, Any]:
             'planner': args.planner, 'checkpoint': args.checkpoint, 'lockstep': args.lockstep,
             'rerun': rerun[0], 'rerun_path': rerun[1] if len(rerun) > 1 else None,
             'record': None if args.record is None else str(args.record),
+            'external_planner': args.external_planner,
             'python': sys.executable}

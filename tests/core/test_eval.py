@@ -7,8 +7,8 @@ from collections import Counter
 import pytest
 
 from padai.config import ConfigError
-from padai.evaluation.evaluate import (episode_jobs, EvalConfig, evaluate, load_results, metrics,
-                                       write_results)
+from padai.evaluation.evaluate import (assemble_results, episode_jobs, EvalConfig, evaluate,
+                                       format_summary, load_results, metrics, write_results)
 from padai.evaluation.rollout import mean_speed, run_episode
 from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS, Registered
 from padai.sim.simulator import Simulator
@@ -78,6 +78,9 @@ def test_nan_speed_is_json_null(overtake):
     (lambda d: d['runs'][3].update(outcome='crashed'), 'runs[3].outcome'),
     (lambda d: d['runs'].pop(), 'runs'),
     (lambda d: d['plan_time_ms'].pop('p99'), 'plan_time_ms.p99'),
+    (lambda d: d['plan_time_ms'].update(p50=None), 'plan_time_ms.p50'),  # calls > 0
+    (lambda d: d['per_mode']['none']['plan_time_ms'].pop('calls'),
+     'per_mode.none.plan_time_ms.calls'),
 ])
 def test_load_results_names_file_and_key(overtake, tmp_path, edit, key):
     data = json.loads(overtake.read_text())
@@ -87,6 +90,22 @@ def test_load_results_names_file_and_key(overtake, tmp_path, edit, key):
     with pytest.raises(ConfigError) as err:
         load_results(bad)
     assert str(err.value).startswith(f'{bad}: {key}:')
+
+
+def test_results_without_plan_times_read_back_and_print(overtake, tmp_path):
+    """An outside planner that sends no Decision: no plan times, every one of them missing."""
+    runs = json.loads(overtake.read_text())['runs']
+    config = EvalConfig('overtake', 'external', episodes=len(runs))
+    res = assemble_results(load_scenario('overtake'), config, runs, [[] for _ in runs], 1, 2.0)
+    path = write_results(res, tmp_path / 'external.json')
+    back = load_results(path)
+    assert back['plan_time_ms'] == {'p50': None, 'p95': None, 'p99': None, 'mean': None,
+                                    'calls': 0}
+    table = format_summary(back).splitlines()
+    assert table[0].startswith('overtake / external: 8 episodes')
+    several = next(line for line in table if line.startswith('several '))
+    assert several.split()[-4:] == ['-', '-', '-', '-']  # no success: no mean speed either
+    assert table[-1].split()[-3:] == ['-', '-', '-']
 
 
 def test_load_results_rejects_nan_and_garbage(overtake, tmp_path):

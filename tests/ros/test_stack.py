@@ -326,6 +326,57 @@ def test_shipped_stack_file(tmp_path):
     args = build_parser().parse_args(
         ['stack', 'up', '--rerun', 'save', 'x.rrd', '--record', 'bags'])
     assert {'viz', 'record'} <= {n.name for n in stack.nodes if enabled(n, variables_of(args))}
+    args = build_parser().parse_args(['stack', 'up', '--external-planner'])
+    assert args.external_planner == 'external'
+    assert [n.name for n in stack.nodes if enabled(n, variables_of(args))] == [
+        'sim', 'visibility', 'prediction']
+
+
+def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
+    """examples/lane_follower.py, a plain rclpy node started on its own, drives a crossroad
+    episode that `padai stack up --external-planner` scores: padai eval's schema, the outside
+    node's name, no plan times (it sends no Decision), every tick answered."""
+    lock = DomainLock.acquire()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    log = tmp_path / 'lane_follower.log'
+    with open(log, 'w') as sink:
+        outside = subprocess.Popen([sys.executable, str(REPO_ROOT / 'examples/lane_follower.py')],
+                                   env=env, stdout=sink, stderr=subprocess.STDOUT)
+    out = tmp_path / 'results.json'
+    try:
+        proc = stack_up('--external-planner', 'lane_follower', '--scenario', 'crossroad',
+                        '--mode', 'none', '--episodes', 1, '--seed', 3, '--domain-id',
+                        lock.domain_id, '--json', out)
+        try:
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:  # timed out: stop it and its nodes
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=10)
+    finally:
+        outside.send_signal(signal.SIGINT)
+        outside.wait(timeout=10)
+        lock.close()
+    assert proc.returncode == 0, stderr
+    assert 'incompatible' not in stderr.lower(), stderr  # the probe matches volatile plans
+    res = load_results(out)
+    ref = evaluate(EvalConfig('crossroad', 'constant_speed', episodes=1))
+    assert set(res) == set(ref) | {'stepping', 'tick_latency_ms'}
+    assert set(res['runs'][0]) == set(ref['runs'][0])
+    assert res['planner'] == 'lane_follower' and res['checkpoint'] is None
+    (run,) = res['runs']
+    assert (run['mode'], run['seed'], run['outcome']) == ('none', 3, 'success'), run
+    assert run['refused_steps'] == 0
+    # At a constant speed in 9..11 m/s from s = 80 m to the goal at s = 190 m.
+    assert 9.0 <= run['mean_speed_mps'] <= 11.0
+    assert run['steps'] * 0.1 * run['mean_speed_mps'] == pytest.approx(110.0, abs=1.5)
+    assert res['plan_time_ms'] == {'p50': None, 'p95': None, 'p99': None, 'mean': None,
+                                   'calls': 0}
+    latency = res['tick_latency_ms']
+    assert latency['answered'] == run['steps'] and latency['unanswered'] == 0, latency
+    assert 'crossroad / lane_follower: 1 episodes' in stdout
+    assert 'episode crossroad/none seed 3' in log.read_text()  # the status names the scenario
 
 
 def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):

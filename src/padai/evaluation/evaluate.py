@@ -249,8 +249,9 @@ def _check_metrics(r: Reader) -> None:
         r.number(key, lo=0.0, hi=1.0)
     _speed(r)
     times = r.child('plan_time_ms')
-    for key in ('p50', 'p95', 'p99'):
-        if times.raw(key) is not None:
+    calls = _integer(times, 'calls')
+    for key in ('p50', 'p95', 'p99', 'mean'):  # null when there was no plan call
+        if times.raw(key) is not None or calls:
             times.number(key, lo=0.0)
 
 
@@ -298,13 +299,16 @@ def format_summary(results: dict) -> str:
     def pct(x: float) -> str:
         return f'{100.0 * x:.1f}'
 
+    def number(x: float | None, digits: int) -> str:
+        """A value that can be missing (no successful episode, no plan call): '-'."""
+        return '-' if x is None else f'{x:.{digits}f}'
+
     def row(label: str, m: dict[str, Any]) -> str:
-        speed = '-' if m['mean_speed_mps'] is None else f'{m["mean_speed_mps"]:.2f}'
         t = m['plan_time_ms']
         return (f'{label:<10} {m["episodes"]:>8} {pct(m["success_rate"]):>8} '
                 f'{pct(m["collision_rate"]):>10} {pct(m["timeout_rate"]):>8} '
-                f'{pct(m["offroad_rate"]):>8} {speed:>9} {t["p50"]:>8.3f} {t["p95"]:>8.3f} '
-                f'{t["p99"]:>8.3f}')
+                f'{pct(m["offroad_rate"]):>8} {number(m["mean_speed_mps"], 2):>9} '
+                f'{number(t["p50"], 3):>8} {number(t["p95"], 3):>8} {number(t["p99"], 3):>8}')
 
     head = (f'{"mode":<10} {"episodes":>8} {"success%":>8} {"collision%":>10} '
             f'{"timeout%":>8} {"offroad%":>8} {"speed m/s":>9} {"plan p50":>8} '

@@ -321,7 +321,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scenario', default='crossroad', help='shipped name or path to a YAML file')
     p.add_argument('--mode', default=None, help='run this mode only (default: cycle the modes)')
     p.add_argument('--seed', type=int, default=0, help='base seed: episode i runs seed + i')
-    planner_option(p, checked=True, default='padai')
+    who = p.add_mutually_exclusive_group()
+    planner_option(who, checked=True, default='padai')
+    who.add_argument('--external-planner', nargs='?', const='external', default=None,
+                     metavar='NAME', help="run no planner node: an outside node publishes the "
+                     "plans; NAME (default 'external') is the results' planner; the run's "
+                     'ROS_DOMAIN_ID is then $ROS_DOMAIN_ID (0 if unset) unless --domain-id')
     p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
     p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
     step = p.add_mutually_exclusive_group()
