@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from padai.config import from_plain
+from padai.config import ConfigError, from_plain, quote
 from padai.decision.primitives import EndConditions, frenet_state, generate, Primitive, SmpConfig
 from padai.decision.safety import SafetyConfig
 from padai.perception.observe import observe
@@ -119,10 +120,18 @@ def action_primitive(obs: Observation, action: np.ndarray, end_conditions: EndCo
                     obs.scenario.ego.limits, smp)
 
 
-def env_config_of(ckpt: dict) -> EnvConfig:
+def env_config_of(ckpt: dict, file: str | Path = 'checkpoint') -> EnvConfig:
     """The EnvConfig a checkpoint was trained with. Checkpoints written before the perception
-    settings had one owner call them `sim` (same fields)."""
-    data = dict(ckpt['env'])
+    settings had one owner call them `sim` (same fields). ConfigError naming `file` and the
+    field where its `env` is missing or holds no EnvConfig."""
+    data = ckpt.get('env')
+    if not isinstance(data, dict):
+        what = 'missing' if data is None else f'expected a mapping, got {quote(data)}'
+        raise ConfigError(f'{file}: env: {what} (the environment settings it was trained with)')
+    data = dict(data)
     if 'sim' in data:
         data['perception'] = data.pop('sim')
-    return from_plain(EnvConfig, data)
+    try:
+        return from_plain(EnvConfig, data, 'env')
+    except ValueError as err:
+        raise ConfigError(f'{file}: {err}') from None

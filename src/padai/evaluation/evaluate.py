@@ -231,25 +231,18 @@ def write_results(results: dict, path: Path) -> Path:
     return path
 
 
-def _integer(r: Reader, name: str, lo: int = 0) -> int:
-    value = r.raw(name)
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        r.fail(r.key(name), f'an integer >= {lo}', value)
-    return value
-
-
 def _speed(r: Reader) -> float | None:
     """A mean speed [m/s] or null."""
     return None if r.raw('mean_speed_mps') is None else r.number('mean_speed_mps', lo=0.0)
 
 
 def _check_metrics(r: Reader) -> None:
-    _integer(r, 'episodes', lo=1)
+    r.integer('episodes', lo=1)
     for key in RATE_KEYS:
         r.number(key, lo=0.0, hi=1.0)
     _speed(r)
     times = r.child('plan_time_ms')
-    calls = _integer(times, 'calls')
+    calls = times.integer('calls')
     for key in ('p50', 'p95', 'p99', 'mean'):  # null when there was no plan call
         if times.raw(key) is not None or calls:
             times.number(key, lo=0.0)
@@ -276,8 +269,8 @@ def load_results(path: str | Path) -> dict:
     r.string('planner')
     if r.raw('checkpoint', None) is not None:
         r.string('checkpoint')
-    episodes = _integer(r, 'episodes', lo=1)
-    _integer(r, 'seed', lo=-2 ** 63)
+    episodes = r.integer('episodes', lo=1)
+    r.integer('seed', lo=-2 ** 63)
     _check_metrics(r)
     per_mode = r.child('per_mode')
     for mode in per_mode.data:
@@ -287,10 +280,10 @@ def load_results(path: str | Path) -> dict:
         r.fail('runs', f'{episodes} entries (one per episode)', f'{len(runs)} entries')
     for run in runs:
         run.string('mode', choices=tuple(per_mode.data))
-        _integer(run, 'seed', lo=-2 ** 63)
+        run.integer('seed', lo=-2 ** 63)
         run.string('outcome', choices=OUTCOMES)
         run.number('mean_speed_mps', lo=0.0)
-        _integer(run, 'steps', lo=0)
+        run.integer('steps', lo=0)
     return data
 
 

@@ -171,12 +171,8 @@ def resume_checkpoint(path: Path) -> dict:
         raise ConfigError(f'--resume {path}: {what}; expected {RESUME_EXPECTED}')
     try:
         ckpt = load_checkpoint(path)
-    except ValueError:  # read, but no padai checkpoint (load_checkpoint's format check)
-        raise ConfigError(f'--resume {path}: not a padai checkpoint; expected '
-                          f'{RESUME_EXPECTED}') from None
-    except Exception as err:  # torch.load fails in many ways (KeyError, EOFError, ...) on junk
-        raise ConfigError(f'--resume {path}: cannot be read as a checkpoint ('
-                          f'{type(err).__name__}); expected {RESUME_EXPECTED}') from None
+    except ConfigError as err:  # `<path>: what is wrong`, in one line
+        raise ConfigError(f'--resume {err}; expected {RESUME_EXPECTED}') from None
     missing = [key for key in RESUME_KEYS if key not in ckpt]
     if missing:
         raise ConfigError(f'--resume {path}: a checkpoint without {", ".join(missing)}; '

@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from padai.model import ActorCritic, ObsNormalizer
-from padai.model.checkpoint import load_checkpoint, policy_from_checkpoint
+from padai.model.checkpoint import check_policy, load_checkpoint, policy_from_checkpoint
 
 OPSET = 20
 OUTPUTS = ('action_mean', 'value')
@@ -98,7 +98,7 @@ def export_onnx(checkpoint: Path, out: Path, opset: int = OPSET) -> Path:
     weights inside); returns the path."""
     checkpoint, out = Path(checkpoint), Path(out)
     ckpt = load_checkpoint(checkpoint)
-    agent, normalizer = policy_from_checkpoint(ckpt)
+    agent, normalizer = policy_from_checkpoint(ckpt, checkpoint)
     shapes = {k: tuple(v) for k, v in ckpt['obs_shapes'].items()}
     keys = tuple(shapes)
     graph = PolicyGraph(agent, normalizer, keys).eval()
@@ -155,9 +155,9 @@ class TorchPolicy:
 
     backend = 'torch'
 
-    def __init__(self, ckpt: dict | Path):
+    def __init__(self, ckpt: dict | Path, file: str | Path = 'checkpoint'):
         t0 = time.perf_counter()
-        self.agent, self.normalizer = policy_from_checkpoint(ckpt)
+        self.agent, self.normalizer = policy_from_checkpoint(ckpt, file)
         self.startup_s = time.perf_counter() - t0
 
     @torch.no_grad()
@@ -185,8 +185,9 @@ def load_policy(checkpoint: Path, backend: str = 'onnx',
     checkpoint = Path(checkpoint)
     if ckpt is None:
         ckpt = load_checkpoint(checkpoint)
+    check_policy(ckpt, checkpoint)  # a bad checkpoint is refused, not exported and fallen back
     if backend == 'torch':
-        return TorchPolicy(ckpt)
+        return TorchPolicy(ckpt, checkpoint)
     beside = checkpoint.with_suffix('.onnx')
     try:
         if beside.exists():
@@ -204,4 +205,4 @@ def load_policy(checkpoint: Path, backend: str = 'onnx',
     except Exception as err:  # any failure of the optional backend falls back
         warnings.warn(f'ONNX backend unavailable ({type(err).__name__}: {err}); running the '
                       f'policy in torch', stacklevel=2)
-        return TorchPolicy(ckpt)
+        return TorchPolicy(ckpt, checkpoint)

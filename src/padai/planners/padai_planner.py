@@ -40,11 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from padai.config import ConfigError
 from padai.decision.policy_io import (action_primitive, env_config_of, EnvConfig,
                                       policy_observation, route_speed_limit_mps)
 from padai.decision.primitives import EndConditions
 from padai.decision.safety import PrimitiveRunner, SafetyMechanism
 from padai.decision.trajectory import Trajectory
+from padai.perception.observe import observation_shapes
 from padai.perception.sensor import PerceptionConfig
 from padai.planners.base import StepSummary
 from padai.prediction.predictor import ConstantVelocityPredictor, Predictor
@@ -99,15 +101,24 @@ class PadaiPlanner:
     def __init__(self, checkpoint: str, predictor: str | Predictor = 'constant_velocity',
                  backend: str = 'onnx'):
         # torch only now, so that registering the planner costs the other planners nothing.
-        from padai.model.checkpoint import load_checkpoint
+        from padai.model.checkpoint import check_policy, load_checkpoint
         from padai.model.export import load_policy
 
         path = Path(checkpoint)
         if not path.is_file():
             raise ValueError(f'{path}: no such checkpoint')
         ckpt = load_checkpoint(path)
+        check_policy(ckpt, path)
         self.checkpoint = path
-        self.config: EnvConfig = env_config_of(ckpt)
+        self.config: EnvConfig = env_config_of(ckpt, path)
+        # The policy sees what its env settings observe: the same keys of the same shapes.
+        want = {k: list(shape) for k, (shape, _) in
+                observation_shapes(self.config.observation).items()}
+        got = {k: list(v) for k, v in ckpt['obs_shapes'].items()}
+        for key in sorted(set(want) | set(got)):
+            if want.get(key) != got.get(key):
+                raise ConfigError(f'{path}: obs_shapes.{key}: expected {want.get(key)} (what its '
+                                  f'env.observation settings observe), got {got.get(key)}')
         if self.config.perception != PerceptionConfig():
             warnings.warn(f'{path}: trained with perception settings {self.config.perception}; '
                           f'the observation matches training only on a simulator with them',

@@ -1,4 +1,5 @@
-"""Planar geometry on numpy arrays: oriented boxes, convex polygons, separating-axis tests.
+"""Planar geometry on numpy arrays: oriented boxes, convex polygons, separating-axis tests,
+rounded polylines.
 
 Everything here is float64 and allocation-light, because the simulator calls it every 0.1 s
 step for every vehicle.
@@ -100,3 +101,67 @@ def ccw(poly: np.ndarray) -> np.ndarray:
     x, y = poly[:, 0], poly[:, 1]
     area2 = np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)
     return poly if area2 >= 0 else poly[::-1].copy()
+
+
+def convexity_problem(poly: np.ndarray) -> str | None:
+    """Why a polygon [V, 2] [m], its vertices in order (either way round), is no convex
+    polygon of non-zero area, or None when it is one. Vertices on a straight edge are allowed;
+    a vertex repeated, an edge that doubles back, a turn against the others (a non-convex or
+    self-intersecting polygon) and a boundary that winds round more than once are not."""
+    poly = np.asarray(poly, dtype=np.float64)
+    n = len(poly)
+    edges = np.roll(poly, -1, axis=0) - poly  # [V, 2] edge i from vertex i to i + 1
+    lengths = np.hypot(edges[:, 0], edges[:, 1])  # [V]
+    repeated = np.flatnonzero(lengths <= 1e-9 * lengths.max())
+    if repeated.size:
+        return f'vertex {(repeated[0] + 1) % n} repeats vertex {repeated[0]}'
+    after = np.roll(edges, -1, axis=0)  # [V, 2] the edge after each edge
+    cross = edges[:, 0] * after[:, 1] - edges[:, 1] * after[:, 0]  # [V] turn at vertex i + 1
+    dot = (edges * after).sum(axis=1)  # [V]
+    straight = np.abs(cross) <= 1e-9 * lengths * np.roll(lengths, -1)  # [V] within rounding
+    if straight.all():
+        return 'all its vertices lie on one line (no area)'
+    back = np.flatnonzero(straight & (dot < 0.0))
+    if back.size:
+        return f'its edges double back at vertex {(back[0] + 1) % n}'
+    way = np.sign(cross[~straight][0])
+    against = np.flatnonzero(~straight & (np.sign(cross) != way))
+    if against.size:
+        return (f'it turns the other way at vertex {(against[0] + 1) % n} (not convex, or its '
+                'edges cross)')
+    turns = np.abs(np.arctan2(cross, dot)).sum() / (2.0 * np.pi)  # 1 for a simple polygon
+    if turns > 1.5:
+        return f'its edges cross (the boundary winds round {round(turns)} times)'
+    return None
+
+
+def fillet(points: np.ndarray, radius_m: float, arc_step_m: float = 0.5) -> np.ndarray:
+    """Round every interior corner of a polyline [N, 2] with a circular arc of `radius_m`.
+
+    The arc is tangent to both segments; a radius too big for the segments is shrunk so that
+    the tangent points stay on them.
+    """
+    if radius_m <= 0.0 or len(points) < 3:
+        return points
+    out = [points[0]]
+    for i in range(1, len(points) - 1):
+        p_prev, p, p_next = points[i - 1], points[i], points[i + 1]
+        u_in = (p - p_prev) / np.linalg.norm(p - p_prev)
+        u_out = (p_next - p) / np.linalg.norm(p_next - p)
+        turn = np.arctan2(u_in[0] * u_out[1] - u_in[1] * u_out[0], np.dot(u_in, u_out))
+        if abs(turn) < 1e-6:
+            out.append(p)
+            continue
+        half = abs(turn) / 2.0
+        max_tangent = 0.5 * min(np.linalg.norm(p - p_prev), np.linalg.norm(p_next - p))
+        r = min(radius_m, max_tangent / np.tan(half))
+        tangent = r * np.tan(half)
+        start = p - u_in * tangent
+        normal = np.array([-u_in[1], u_in[0]]) * np.sign(turn)  # towards the arc centre
+        centre = start + normal * r
+        n_steps = max(2, int(np.ceil(r * abs(turn) / arc_step_m)))
+        a0 = np.arctan2(start[1] - centre[1], start[0] - centre[0])
+        angles = a0 + np.linspace(0.0, turn, n_steps + 1)
+        out.extend(centre + r * np.stack([np.cos(angles), np.sin(angles)], axis=1))
+    out.append(points[-1])
+    return np.asarray(out)

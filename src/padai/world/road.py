@@ -10,40 +10,8 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from padai.world.geometry import wrap_angle
+from padai.world.geometry import fillet, wrap_angle
 from padai.world.scenario import Scenario
-
-
-def fillet(points: np.ndarray, radius_m: float, arc_step_m: float = 0.5) -> np.ndarray:
-    """Round every interior corner of a polyline [N, 2] with a circular arc of `radius_m`.
-
-    The arc is tangent to both segments; a radius too big for the segments is shrunk so that
-    the tangent points stay on them.
-    """
-    if radius_m <= 0.0 or len(points) < 3:
-        return points
-    out = [points[0]]
-    for i in range(1, len(points) - 1):
-        p_prev, p, p_next = points[i - 1], points[i], points[i + 1]
-        u_in = (p - p_prev) / np.linalg.norm(p - p_prev)
-        u_out = (p_next - p) / np.linalg.norm(p_next - p)
-        turn = np.arctan2(u_in[0] * u_out[1] - u_in[1] * u_out[0], np.dot(u_in, u_out))
-        if abs(turn) < 1e-6:
-            out.append(p)
-            continue
-        half = abs(turn) / 2.0
-        max_tangent = 0.5 * min(np.linalg.norm(p - p_prev), np.linalg.norm(p_next - p))
-        r = min(radius_m, max_tangent / np.tan(half))
-        tangent = r * np.tan(half)
-        start = p - u_in * tangent
-        normal = np.array([-u_in[1], u_in[0]]) * np.sign(turn)  # towards the arc centre
-        centre = start + normal * r
-        n_steps = max(2, int(np.ceil(r * abs(turn) / arc_step_m)))
-        a0 = np.arctan2(start[1] - centre[1], start[0] - centre[0])
-        angles = a0 + np.linspace(0.0, turn, n_steps + 1)
-        out.extend(centre + r * np.stack([np.cos(angles), np.sin(angles)], axis=1))
-    out.append(points[-1])
-    return np.asarray(out)
 
 
 class Polyline:

@@ -1,7 +1,11 @@
 """Scenario files: typed, validated descriptions of the paper's occlusion scenarios.
 
 A scenario is data (YAML under `padai/world/scenarios/`); this module turns a file into frozen
-dataclasses or fails with one line naming the file, the key and what was expected.
+dataclasses or fails with one line naming the file, the key and what was expected. Besides
+each value's type and range it checks what the simulator takes for granted: coordinates within
++-COORD_LIMIT_M, centrelines without repeated points, convex buildings with unique integer ids,
+routes through successive lanes, and arc lengths (starts, goal, meeting points, stop lines) on
+their routes, the ego starting before its goal.
 """
 
 from __future__ import annotations
@@ -11,9 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from padai.config import ConfigError, load_yaml, read_each, Reader
+from padai.config import ConfigError, load_yaml, quote, read_each, Reader
+from padai.world.geometry import convexity_problem, fillet
 
 SCENARIO_DIR = Path(__file__).parent / 'scenarios'
+# [m] bound on every coordinate: the road resamples its lanes every metre, so a lane this far
+# out still takes megabytes, not gigabytes (and its length stays a float).
+COORD_LIMIT_M = 1e5
+MIN_STEP_M = 1e-3  # [m] consecutive centreline points closer than this are one point repeated
 AGENT_CLASSES = ('car', 'truck')
 TIMINGS = ('reset', 'trigger')
 
@@ -39,7 +48,7 @@ class LaneSpec:
 @dataclass(frozen=True)
 class BuildingSpec:
     building_id: int
-    polygon: tuple[tuple[float, float], ...]  # convex, any orientation
+    polygon: tuple[tuple[float, float], ...]  # convex, vertices in order either way round
 
 
 @dataclass(frozen=True)
@@ -147,9 +156,16 @@ class Scenario:
 
 
 def _lane(r: Reader) -> LaneSpec:
+    centerline = r.points('centerline', limit_m=COORD_LIMIT_M)
+    steps = np.linalg.norm(np.diff(np.array(centerline), axis=0), axis=1)  # [N-1] [m]
+    repeated = np.flatnonzero(steps < MIN_STEP_M) + 1
+    if repeated.size:
+        i = repeated[0]
+        r.fail(f'{r.key("centerline")}[{i}]', f'a point at least {MIN_STEP_M} m from the one '
+               f'before, {list(centerline[i - 1])}', list(centerline[i]))
     return LaneSpec(
         lane_id=r.string('id'),
-        centerline=r.points('centerline'),
+        centerline=centerline,
         width_m=r.number('width_m', lo=1.0, hi=10.0),
         speed_limit_mps=r.number('speed_limit_mps', lo=0.1, hi=50.0),
         successors=r.strings('successors', []),
@@ -157,8 +173,12 @@ def _lane(r: Reader) -> LaneSpec:
 
 
 def _building(r: Reader) -> BuildingSpec:
-    return BuildingSpec(building_id=int(r.number('id', lo=0, hi=2**31)),
-                        polygon=r.points('polygon', min_count=3))
+    polygon = r.points('polygon', min_count=3, limit_m=COORD_LIMIT_M)
+    problem = convexity_problem(np.array(polygon))
+    if problem is not None:
+        raise ConfigError(f'{r.file}: {r.key("polygon")}: expected a convex polygon with its '
+                          f'vertices in order, got {quote(r.raw("polygon"))}: {problem}')
+    return BuildingSpec(building_id=r.integer('id', lo=0, hi=2**31), polygon=polygon)
 
 
 def _idm(r: Reader) -> IdmSpec:
@@ -234,15 +254,25 @@ def _mode(name: str, r: Reader) -> ModeSpec:
                     agents=read_each(r.items('agents', []), _agent))
 
 
+def _check_unique(file: str, key: str, ids: list) -> None:
+    """Each entry of the list `key` has an id of its own."""
+    seen = set()
+    for i, entry_id in enumerate(ids):
+        if entry_id in seen:
+            raise ConfigError(f'{file}: {key}[{i}].id: expected an id no other entry has, got '
+                              f'{quote(entry_id)}')
+        seen.add(entry_id)
+
+
 def _check_references(s: Scenario) -> None:
+    _check_unique(s.file, 'lanes', [lane.lane_id for lane in s.lanes])
+    _check_unique(s.file, 'buildings', [b.building_id for b in s.buildings])
     lanes = {lane.lane_id: lane for lane in s.lanes}
-    if len(lanes) != len(s.lanes):
-        raise ConfigError(f'{s.file}: lanes: expected unique ids, got duplicates')
-    for lane in s.lanes:
+    for i, lane in enumerate(s.lanes):
         for succ in lane.successors:
             if succ not in lanes:
-                raise ConfigError(f'{s.file}: lanes.{lane.lane_id}.successors: expected a lane '
-                                  f'id, got {succ!r}')
+                raise ConfigError(f'{s.file}: lanes[{i}].successors: expected a lane id, got '
+                                  f'{quote(succ)}')
 
     def check_route(key: str, route: tuple[str, ...]) -> None:
         if not route:
@@ -250,10 +280,10 @@ def _check_references(s: Scenario) -> None:
         for i, lane_id in enumerate(route):
             if lane_id not in lanes:
                 raise ConfigError(f'{s.file}: {key}: expected lane ids ({", ".join(lanes)}), '
-                                  f'got {lane_id!r}')
+                                  f'got {quote(lane_id)}')
             if i + 1 < len(route) and route[i + 1] not in lanes[lane_id].successors:
-                raise ConfigError(f'{s.file}: {key}: expected {route[i + 1]!r} to be a '
-                                  f'successor of {lane_id!r}')
+                raise ConfigError(f'{s.file}: {key}: expected {quote(route[i + 1])} to be a '
+                                  f'successor of {quote(lane_id)}')
 
     for name, mode in s.modes.items():
         for i, a in enumerate(mode.agents):
@@ -275,6 +305,40 @@ def _check_references(s: Scenario) -> None:
     for name, mode in s.modes.items():
         for i, a in enumerate(mode.agents):
             check_route(f'modes.{name}.agents[{i}].route', a.route)
+
+
+def _route_length_m(s: Scenario, route: tuple[str, ...]) -> float:
+    """Length [m] of a route as the road builds it: its lanes' centrelines, corners filleted,
+    one after the other. The road resamples it every metre, which cuts a fillet's arc by a few
+    centimetres at most."""
+    lanes = {lane.lane_id: lane for lane in s.lanes}
+    points = np.concatenate([fillet(np.array(lanes[i].centerline), lanes[i].fillet_m)
+                             for i in route])  # [N, 2]
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _check_positions(s: Scenario) -> None:
+    """Every arc length of the file lies on its route; the ego starts before its goal."""
+    def check(key: str, s_m: float, route: tuple[str, ...]) -> None:
+        length = _route_length_m(s, route)
+        if s_m > length:
+            raise ConfigError(f'{s.file}: {key}: expected at most the length of the route '
+                              f'{"+".join(route)}, {length:.1f} m, got {s_m:g}')
+
+    check('ego.goal_s_m', s.ego.goal_s_m, s.ego.route)
+    if s.ego.start_s_m[1] >= s.ego.goal_s_m:
+        raise ConfigError(f'{s.file}: ego.start_s_m: expected less than goal_s_m '
+                          f'({s.ego.goal_s_m:g} m), got {s.ego.start_s_m[1]:g}')
+    agents = [(f'agents[{i}]', a) for i, a in enumerate(s.agents)] + [
+        (f'modes.{name}.agents[{i}]', a) for name, mode in s.modes.items()
+        for i, a in enumerate(mode.agents)]
+    for key, a in agents:
+        if a.start_s_m is not None:
+            check(f'{key}.start_s_m', a.start_s_m[1], a.route)
+        if a.arrival is not None and a.arrival.at_s_m is not None:
+            check(f'{key}.arrival.at_s_m', a.arrival.at_s_m, a.route)
+        if a.stop_line_s_m is not None:
+            check(f'{key}.stop_line_s_m', a.stop_line_s_m, a.route)
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
@@ -312,12 +376,14 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         sensor=sensor,
         lanes=read_each(r.items('lanes'), _lane),
         buildings=read_each(r.items('buildings', []), _building),
-        junctions=read_each(r.items('junctions', []), lambda j: j.points('polygon', min_count=3)),
+        junctions=read_each(r.items('junctions', []), lambda j: j.points(
+            'polygon', min_count=3, limit_m=COORD_LIMIT_M)),
         ego=ego,
         agents=read_each(r.items('agents', []), _agent),
         modes=modes)
     r.done()
     _check_references(scenario)
+    _check_positions(scenario)
     return scenario
 
 
