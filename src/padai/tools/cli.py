@@ -30,6 +30,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
         print(f'{name}: {sc.description}')
         for mode in sc.modes.values():
             print(f'  {mode.name:<10} {mode.description}')
+    print('Benchmark v1 (hidden agents timed at reset), for its recorded results: '
+          + ', '.join(f'v1/{name}' for name in list_scenarios()))
     return 0
 
 
