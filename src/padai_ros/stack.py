@@ -244,6 +244,11 @@ def _plan(args: argparse.Namespace):
     if args.mode is not None and args.mode not in scenario.modes:
         raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
                           f'{", ".join(scenario.mode_names)})')
+    if args.external_planner is None and args.checkpoint is not None:
+        # The planner node would load it only once started: a bad file fails here instead,
+        # through the planner's own loading, before any node runs.
+        from padai.planners import make_planner
+        make_planner(args.planner, args.checkpoint)
     # Say which policy runs.
     if args.external_planner is None and args.planner == 'padai' and args.checkpoint is None:
         policy = shipped_policy(scenario.name)

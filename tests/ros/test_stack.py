@@ -229,6 +229,21 @@ def test_episodes_against_a_fake_sim_give_the_eval_json(tmp_path):
     assert took < 2.0, stderr
 
 
+@pytest.mark.parametrize('content, words', [
+    (None, 'no such checkpoint'),
+    (b'not a checkpoint', 'cannot be read as a checkpoint'),
+])
+def test_a_bad_checkpoint_is_refused_before_any_node_starts(tmp_path, content, words):
+    path = tmp_path / 'policy.pt'
+    if content is not None:
+        path.write_bytes(content)
+    proc = stack_up('--scenario', 'crossroad', '--planner', 'padai', '--checkpoint', path)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 2, stderr
+    assert words in stderr and str(path) in stderr and 'Traceback' not in stderr
+    assert 'nodes (' not in stderr  # the run never started its nodes
+
+
 def test_crash_is_reported_with_name_code_and_stderr_tail(tmp_path):
     stack = write_stack(tmp_path, [
         {'name': 'sleeper', 'executable': ['${python}', '-c', 'import time; time.sleep(60)']},
