@@ -95,8 +95,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     _switch(p, '--norm-obs', f'{_PPO}.norm_obs', True, 'running observation normalisation')
     _switch(p, '--sync', f'{_PPO}.async_envs', False, 'environments in this process')
     _switch(p, '--no-tensorboard', f'{_PPO}.tensorboard', False, 'CSV scalars only')
-    p.add_argument('--threads', type=int, default=1,
-                   help='torch threads of the learner (default: %(default)s)')
+    p.add_argument('--threads', type=int, default=2,
+                   help='torch threads of the learner: 2 uses both cores of a 2-core machine '
+                   'during the PPO update, while the environment processes wait (1.33x the '
+                   'steps/s of 1 thread there); a run is deterministic for a given count, '
+                   'not across counts (default: %(default)s)')
     field_option(p, '--width', type=int, help="encoder width (with --resume: the checkpoint's)",
                  owner='padai.model.policy:PolicyConfig.width')
     p.add_argument('--modes', nargs='+', default=None, help='train on these modes only '
