@@ -222,13 +222,26 @@ def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[l
     return assemble_results(scenario, config, runs, times, 1, wall_s)
 
 
+def _check_ros_environment() -> None:
+    """The built workspace must be importable (ConfigError saying what to source)."""
+    try:
+        import padai_msgs.msg  # noqa: F401
+        import rclpy  # noqa: F401
+    except ImportError as err:
+        raise ConfigError(f'padai stack up needs the built ROS 2 workspace ({err}): run '
+                          f'`make setup`, then `source scripts/env.sh` in this shell') from None
+
+
 def _plan(args: argparse.Namespace):
-    """Check the arguments, stack file and scenario before anything starts (ConfigError).
+    """Check the environment, arguments, stack file and scenario before anything starts
+    (ConfigError).
 
     Returns the stack, the scenario, the episode jobs, the variables and the enabled nodes.
     """
     from padai.evaluation.evaluate import episode_jobs
     from padai.world.scenario import load_scenario
+
+    _check_ros_environment()
 
     _check_rerun(args.rerun)
     if args.episodes < 1:

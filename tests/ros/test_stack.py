@@ -244,6 +244,17 @@ def test_a_bad_checkpoint_is_refused_before_any_node_starts(tmp_path, content, w
     assert 'nodes (' not in stderr  # the run never started its nodes
 
 
+def test_outside_the_built_workspace_it_says_what_to_source(tmp_path):
+    """The venv alone (no `source scripts/env.sh`): padai_msgs is not importable."""
+    env = {'PATH': '/usr/bin:/bin', 'HOME': str(tmp_path)}
+    done = subprocess.run([sys.executable, '-m', 'padai.tools.cli', 'stack', 'up',
+                           '--scenario', 'crossroad'], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert 'source scripts/env.sh' in done.stderr and 'Traceback' not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
 def test_crash_is_reported_with_name_code_and_stderr_tail(tmp_path):
     stack = write_stack(tmp_path, [
         {'name': 'sleeper', 'executable': ['${python}', '-c', 'import time; time.sleep(60)']},
