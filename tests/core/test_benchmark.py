@@ -266,3 +266,20 @@ def test_the_report_gives_speeds_as_a_fraction_of_the_oracles():
     assert '| rsa | - |' in lines
     assert oracle_fractions({k: v for k, v in cells.items() if k[0] != 'oracle_emp'},
                             ['crossroad']) == []
+
+
+def test_the_trigger_figure_is_of_a_collision_with_an_agent_that_started_hidden(tmp_path):
+    """`padai report --trigger-figures`: the recorded T-intersection EMP run's first such
+    collision is re-run and drawn (its agent was timed at its trigger, not untimed)."""
+    from pathlib import Path
+
+    from padai.evaluation.evaluate import load_results
+    from padai.tools.report import make_report, trigger_collision
+
+    path = Path(__file__).resolve().parents[2] / 'results/baselines/t_intersection-emp.json'
+    run, _, record, tr = trigger_collision(load_results(path))
+    assert run['outcome'] == 'collision' and record.outcome is Outcome.COLLISION
+    assert record.reason == f'collision with agent {tr.agent_id}' and not tr.untimed
+    written = make_report([path], tmp_path, figures=0, trigger_figures=True)
+    assert [p.name for p in written if p.suffix == '.png'] == [
+        f'trigger_emp_t_intersection_{run["index"]:03d}_{run["mode"]}_seed{run["seed"]}.png']

@@ -207,14 +207,12 @@ def draw_episode(sim: Simulator, record: EpisodeRecord, out: Path, title: str = 
     for n, k in enumerate(snaps):
         st = steps[k]
         last = k == len(steps) - 1
-        if k == marked:
-            ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.3,
-                                    edgecolor=VISIBLE, lw=1.2, zorder=3,
-                                    label=f'visible region at the trigger ({st.t_s:.1f} s)'))
-        else:
-            ax.add_patch(MplPolygon(st.visible_region, facecolor=VISIBLE, alpha=0.06,
-                                    edgecolor=VISIBLE, lw=0.5, zorder=3,
-                                    label=label('visible region')))
+        strong = k == marked  # the visible region at the trigger
+        ax.add_patch(MplPolygon(
+            st.visible_region, facecolor=VISIBLE, alpha=0.3 if strong else 0.06,
+            edgecolor=VISIBLE, lw=1.2 if strong else 0.5, zorder=3,
+            label=(f'visible region at the trigger ({st.t_s:.1f} s)' if strong
+                   else label('visible region'))))
         fade = 0.35 + 0.65 * n / max(1, len(snaps) - 1)
         e = st.ego
         ax.add_patch(MplPolygon(box_corners_one(e.x_m, e.y_m, e.yaw_rad, spec.length_m,
@@ -276,6 +274,15 @@ def trigger_collision(results: dict) -> tuple[dict, Simulator, EpisodeRecord, Tr
     return None
 
 
+def _episode_stem(results: dict, run: dict) -> tuple[str, str]:
+    """(file-name stem, title) of a figure of `run` of `results`."""
+    stem = (f'{results["planner"]}_{results["scenario"]}_{run["index"]:03d}_{run["mode"]}_seed'
+            f'{run["seed"]}')
+    title = (f'{planner_label(results)} / {results["scenario"]} / {run["mode"]} / seed '
+             f'{run["seed"]}')
+    return stem, title
+
+
 def make_report(files: list[Path], out_dir: Path, figures: int | None = None,
                 trigger_figures: bool = False) -> list[Path]:
     """Table and figures for `files` into `out_dir`; the paths written."""
@@ -286,19 +293,13 @@ def make_report(files: list[Path], out_dir: Path, figures: int | None = None,
         found = trigger_collision(res) if trigger_figures else None
         if found:
             run, sim, record, tr = found
-            name = (f'trigger_{res["planner"]}_{res["scenario"]}_{run["index"]:03d}_'
-                    f'{run["mode"]}_seed{run["seed"]}.png')
+            stem, title = _episode_stem(res, run)
             written.append(draw_episode(
-                sim, record, out_dir / 'figures' / name, mark=tr,
-                title=(f'{planner_label(res)} / {res["scenario"]} / {run["mode"]} / seed '
-                       f'{run["seed"]}: agent {tr.agent_id} starts hidden at '
-                       f'{tr.t_s:.1f} s')))
+                sim, record, out_dir / 'figures' / f'trigger_{stem}.png', mark=tr,
+                title=f'{title}: agent {tr.agent_id} starts hidden at {tr.t_s:.1f} s'))
         for run in choose_runs(res, figures):
             sim, record = replay(res, run)
-            name = (f'{res["planner"]}_{res["scenario"]}_{run["index"]:03d}_{run["mode"]}_seed'
-                    f'{run["seed"]}_{run["outcome"]}.png')
-            written.append(draw_episode(
-                sim, record, out_dir / 'figures' / name,
-                title=(f'{planner_label(res)} / {res["scenario"]} / {run["mode"]} / seed '
-                       f'{run["seed"]}')))
+            stem, title = _episode_stem(res, run)
+            written.append(draw_episode(sim, record, out_dir / 'figures' /
+                                        f'{stem}_{run["outcome"]}.png', title=title))
     return written
