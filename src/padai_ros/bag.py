@@ -19,6 +19,7 @@ from rclpy.task import Future
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
 from rosbags.typesys.store import Typestore
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from padai_ros import qos, topics
@@ -27,6 +28,7 @@ from padai_ros.bag_io import (BagError, BagMessage, BagWriter, build_typestore, 
 from padai_ros.node import param
 
 DISCOVERY_PERIOD_S = 0.25  # how often the recorder looks for new topics in the graph [s]
+STATUS_PERIOD_S = 0.1  # how often the recorder publishes its status, when it changed [s]
 RECORD_QUEUE_DEPTH = 100  # subscription history: headroom while the writer seals
 
 
@@ -76,6 +78,16 @@ class ReplayParams:
         'subscribers to match [s].', range=(0.0, 60.0))
 
     __post_init__ = _check_ranges
+
+
+def recorder_status(status) -> tuple[dict, dict]:
+    """A recorder's DiagnosticStatus as (topic -> matched publishers, topic -> messages stored)."""
+    out = {'matched': {}, 'received': {}}
+    for value in status.values:
+        kind, _, topic = value.key.partition(':')
+        if kind in out and value.value.isdigit():
+            out[kind][topic] = int(value.value)
+    return out['matched'], out['received']
 
 
 def message_class(msgtype: str):
@@ -137,6 +149,10 @@ class Recorder:
 
     Topics are subscribed as they appear (their type from `params.types` or from the graph);
     each message is stored with the node clock's receive time. Call `close()` when done.
+
+    What it has matched and stored goes out on `topics.RECORD_STATUS` (latched, whenever it
+    changed), so an orchestrator can wait until every publisher is matched before it starts and
+    until every message is stored before it stops (`recorder_status`).
     """
 
     def __init__(self, node, params: RecordParams, typestore: Optional[Typestore] = None):
@@ -154,10 +170,15 @@ class Recorder:
         self.topics = {}  # topic -> type, of the topics subscribed so far
         self._skipped = set()
         self._subscriptions = {}  # topic -> its subscription
+        self.received = {}  # topic -> messages stored
+        self._status = node.create_publisher(DiagnosticStatus, topics.RECORD_STATUS, qos.LATCHED)
+        self._published = None  # the values of the last status published
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # timers run whatever use_sim_time
         self._timers = [node.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=steady),
-                        node.create_timer(params.flush_period_s, self.writer.seal, clock=steady)]
+                        node.create_timer(params.flush_period_s, self.writer.seal, clock=steady),
+                        node.create_timer(STATUS_PERIOD_S, self._publish_status, clock=steady)]
         self._discover()
+        self._publish_status()
 
     def publisher_counts(self) -> dict:
         """Return topic -> number of matched publishers, for each topic subscribed so far."""
@@ -170,12 +191,26 @@ class Recorder:
         for subscription in self._subscriptions.values():
             self._node.destroy_subscription(subscription)
         self._timers, self._subscriptions = [], {}
+        self._node.destroy_publisher(self._status)
         self.writer.close()
+
+    def _publish_status(self) -> None:
+        matched = self.publisher_counts()
+        values = [KeyValue(key=f'{kind}:{topic}', value=str(count))
+                  for kind, counts in (('matched', matched), ('received', self.received))
+                  for topic, count in sorted(counts.items())]
+        key = [(v.key, v.value) for v in values]
+        if key != self._published:
+            self._status.publish(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=self._node.get_fully_qualified_name(),
+                message=f'recording {len(matched)} topics into {self.path}', values=values))
+            self._published = key
 
     def _discover(self) -> None:
         graph = dict(self._node.get_topic_names_and_types())
+        own = self._node.resolve_topic_name(topics.RECORD_STATUS)
         for topic in self._wanted or sorted(graph):
-            if topic in self.topics or topic in self._skipped:
+            if topic in self.topics or topic in self._skipped or topic == own:
                 continue
             msgtype = self._types.get(topic) or next(iter(graph.get(topic, ())), '')
             if msgtype:
@@ -194,8 +229,11 @@ class Recorder:
             return
         clock = self._node.get_clock()
 
-        def store(data, connection=connection):
+        self.received[topic] = 0
+
+        def store(data, connection=connection, topic=topic):
             self.writer.write(connection, clock.now().nanoseconds, data)
+            self.received[topic] += 1
 
         self._subscriptions[topic] = self._node.create_subscription(
             msg_class, topic, store, subscription_qos(offered), raw=True)

@@ -6,6 +6,11 @@ shipped one is `padai_bringup/config/stack.yaml`.
 The stack is ready when every enabled node is in the graph, the reset service is available,
 and each of `connected_topics` has a publisher and a subscriber (for the topics the
 orchestrator itself subscribes to, its own subscription must be matched to a publisher).
+With a recorder (a node running `RECORD_MODULE`), it is also ready only once the recorder has
+matched every publisher of its topics that the orchestrator sees (`topics.RECORD_STATUS`), and
+after the last episode the orchestrator waits (up to `tail_wait_s`) until the recorder has stored
+as many statuses, ego states and decisions as the orchestrator received: no step of a run is
+missing from its bag because the recorder matched late or lagged behind.
 Then each episode of `padai.evaluation.evaluate.episode_jobs` is run: ResetEpisode, then the
 EpisodeStatus stream until a terminal outcome; its steps, duration and refused steps come
 from the statuses, its mean speed from the EgoState speeds, its plan times from the
@@ -41,6 +46,7 @@ from padai_ros.supervise import DomainLock, Interrupted, NodeCrashed, SignalFlag
 # sim's inputs, one of which an outside planner must publish.
 PLANNER_OUTPUTS = (topics.TRAJECTORY, topics.PATH, topics.DECISION, topics.MARKERS)
 PLAN_TOPICS = (topics.TRAJECTORY, topics.EXTERNAL_PATH)
+RECORD_MODULE = 'padai_bringup.record_node'
 
 
 class StackError(RuntimeError):
@@ -66,8 +72,10 @@ class EpisodeRunner:
     """
 
     def __init__(self, domain_id: int, settings: Settings, supervisor: Supervisor,
-                 check_signals: Callable[[], None], external: bool = False):
+                 check_signals: Callable[[], None], external: bool = False,
+                 recording: bool = False):
         self.domain_id, self.settings, self.external = domain_id, settings, external
+        self.recording = recording
         self.supervisor, self.check_signals = supervisor, check_signals
         self.connected_topics = [t for t in settings.connected_topics
                                  if not (external and t in PLANNER_OUTPUTS)]
@@ -76,6 +84,8 @@ class EpisodeRunner:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
+
+        from diagnostic_msgs.msg import DiagnosticStatus
 
         from padai_msgs.msg import Decision, EgoState, EpisodeStatus
         from padai_msgs.srv import ResetEpisode
@@ -92,16 +102,60 @@ class EpisodeRunner:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.statuses, self.egos, self.decisions = [], [], []
+        self.received = {}  # topic -> messages received in the whole run
         # Compatible with the STEP publishers and an outside planner's volatile ones, with a
         # deep queue: no step is lost while the orchestrator is busy elsewhere.
         self.subscriptions = {
-            topic: self.node.create_subscription(kind, topic, store.append, qos.PROBE)
+            topic: self.node.create_subscription(kind, topic, self._keeper(topic, store),
+                                                 qos.PROBE)
             for topic, kind, store in ((topics.EPISODE_STATUS, EpisodeStatus, self.statuses),
                                        (topics.EGO_STATE, EgoState, self.egos),
                                        (topics.DECISION, Decision, self.decisions))}
+        self.recorder = None  # the recorder's last DiagnosticStatus
+        if self.recording:
+            self.node.create_subscription(DiagnosticStatus, topics.RECORD_STATUS,
+                                          self._recorder_said, qos.LATCHED)
         self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
         self.latency = TickLatency(self.node)
         return self
+
+    def _keeper(self, topic: str, store: list) -> Callable:
+        self.received[topic] = 0
+
+        def keep(msg):
+            store.append(msg)
+            self.received[topic] += 1
+        return keep
+
+    def _recorder_said(self, status) -> None:
+        self.recorder = status
+
+    def _recorder_missing(self) -> list[str]:
+        """Topics whose publishers (as this node sees them) the recorder has not all matched."""
+        from padai_ros.bag import recorder_status
+
+        if self.recorder is None:
+            return [f'no status from the recorder on {topics.RECORD_STATUS}']
+        matched, _ = recorder_status(self.recorder)
+        return [f'the recorder matched {count} of {seen} publishers on {topic}'
+                for topic, count in sorted(matched.items())
+                if (seen := self.node.count_publishers(topic)) > count]
+
+    def wait_recorded(self) -> list[str]:
+        """Wait up to `tail_wait_s` until the recorder has stored every status, ego state and
+        decision this node received; what it still lacks, one phrase per topic."""
+        from padai_ros.bag import recorder_status
+
+        def lacking() -> list[str]:
+            stored = recorder_status(self.recorder)[1] if self.recorder is not None else {}
+            return [f'{topic}: {stored.get(topic, 0)} of {count} messages'
+                    for topic, count in self.received.items()
+                    if topic in stored and stored[topic] < count]
+
+        if self.recording:
+            self._spin_until(lambda: not lacking(), self.settings.tail_wait_s, None)
+            return lacking()
+        return []
 
     def __exit__(self, *exc) -> None:
         import rclpy
@@ -142,6 +196,8 @@ class EpisodeRunner:
                 out.append(f'no publisher on {topic}')
             elif own is None and node.count_subscribers(topic) == 0:
                 out.append(f'no subscriber on {topic}')
+        if self.recording:
+            out += self._recorder_missing()
         return out
 
     def wait_ready(self, names: list[str]) -> None:
@@ -310,8 +366,9 @@ def up(args: argparse.Namespace) -> int:
             except OSError as err:
                 raise StackError(f"node '{node.name}': cannot run {spec.argv[0]}: "
                                  f'{err.strerror}') from None
+        recording = any(n.command == ('-m', RECORD_MODULE) for n in nodes)
         with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check,
-                           args.external_planner is not None) as runner:
+                           args.external_planner is not None, recording) as runner:
             if args.external_planner is not None:
                 _say(f'waiting for the outside planner {args.external_planner!r}: a publisher '
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
@@ -326,6 +383,8 @@ def up(args: argparse.Namespace) -> int:
                 _say(f'episode {k + 1}/{len(jobs)}: {mode} seed {seed}: {run["outcome"]} '
                      f'after {run["duration_s"]:.1f} s ({run["steps"]} steps)')
             latency = runner.latency.stats()
+            for lack in runner.wait_recorded():
+                _say(f'warning: the bag may miss messages: the recorder stored {lack}')
         results = _results(scenario, args, runs, times, time.perf_counter() - t0)
         results['stepping'] = 'lockstep' if args.lockstep else 'realtime'
         results['tick_latency_ms'] = latency

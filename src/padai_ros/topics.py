@@ -28,3 +28,6 @@ PATH = '/padai/planning/path'  # nav_msgs/Path: the same trajectory, poses stamp
 DECISION = '/padai/planning/decision'  # padai_msgs/Decision
 MARKERS = '/padai/planning/markers'  # visualization_msgs/MarkerArray, for RViz users
 EXTERNAL_PATH = '/padai/ego/path_command'  # nav_msgs/Path from another stack: the sim follows it
+
+# Tools (bringup nodes)
+RECORD_STATUS = '/padai/record/status'  # diagnostic_msgs/DiagnosticStatus: matched, stored

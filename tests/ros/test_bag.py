@@ -32,13 +32,13 @@ def ros(ros_interfaces):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from padai_ros import bag, bag_io, qos
+    from padai_ros import bag, bag_io, qos, topics
 
     rclpy.init()
     try:
         yield SimpleNamespace(
             Executor=SingleThreadedExecutor, Node=Node, bag=bag, bag_io=bag_io, qos=qos,
-            Clock=Clock, Time=Time, EgoState=ros_interfaces.msg.EgoState,
+            topics=topics, Clock=Clock, Time=Time, EgoState=ros_interfaces.msg.EgoState,
             typestore=bag_io.build_typestore())
     finally:
         rclpy.try_shutdown()
@@ -109,15 +109,28 @@ def test_record_opens_with_rosbags_and_mcap(ros, executor, tmp_path):
     recorder_node = make_node(ros, executor, 'bag_test_recorder')
     params = ros.bag.RecordParams(topics=('/test_bag/rec/ego', '/test_bag/rec/clock'),
                                   output=str(tmp_path / 'bag'), flush_period_s=0.2)
+    from diagnostic_msgs.msg import DiagnosticStatus
+    statuses = []  # what the recorder says it matched and stored (only this test's recorder)
+    talker.create_subscription(
+        DiagnosticStatus, ros.topics.RECORD_STATUS,
+        lambda m: statuses.append(ros.bag.recorder_status(m))
+        if m.name == '/bag_test_recorder' else None, ros.qos.LATCHED)
     recorder = ros.bag.Recorder(recorder_node, params, ros.typestore)
     try:
         spin_until(executor, lambda: ego_pub.get_subscription_count() >= 1
                    and clock_pub.get_subscription_count() >= 1, 10.0, 'the recorder to subscribe')
+        want_matched = {'/test_bag/rec/ego': 1, '/test_bag/rec/clock': 1}
+        spin_until(executor, lambda: statuses and statuses[-1][0] == want_matched, 5.0,
+                   'a status saying both publishers are matched')
+        assert statuses[-1][1] == {'/test_bag/rec/ego': 0, '/test_bag/rec/clock': 0}
         for i in range(5):
             ego_pub.publish(ego(ros, i))
         for sec in (7, 8, 9):
             clock_pub.publish(ros.Clock(clock=ros.Time(sec=sec)))
         spin_until(executor, lambda: recorder.writer.message_count == 8, 5.0, '8 messages')
+        spin_until(executor, lambda: statuses[-1][1] == {'/test_bag/rec/ego': 5,
+                                                         '/test_bag/rec/clock': 3}, 5.0,
+                   'a status saying 5 and 3 messages are stored')
     finally:
         recorder.close()
     assert recorder.topics == {'/test_bag/rec/ego': EGO_TYPE, '/test_bag/rec/clock': CLOCK_TYPE}
