@@ -118,3 +118,15 @@ def test_simulator_follows_primitives_without_refusal():
         assert res.refused is None
         obs = res.observation
     assert obs.ego.d_m > 2.5  # it moved over towards the passing lane
+
+
+def test_polynomial_evaluation_is_numpys_bit_for_bit():
+    """`evaluate` (hand-rolled Horner) gives numpy.polynomial's values exactly, derivatives
+    included, so primitives and every recorded episode stay as they were."""
+    rng = np.random.default_rng(0)
+    for i in range(500):
+        coeffs = rng.normal(size=int(rng.integers(1, 7))) * 10.0 ** int(rng.integers(-3, 3))
+        t = np.arange(0.0, 3.05, 0.1) if i % 2 else rng.uniform(-5.0, 5.0, 31)
+        for derivative in range(3):
+            want = np.polynomial.Polynomial(coeffs).deriv(derivative)(t)
+            assert np.array_equal(evaluate(coeffs, t, derivative), want)

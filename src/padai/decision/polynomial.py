@@ -20,6 +20,19 @@ def quintic(x0: float, v0: float, a0: float, x1: float, v1: float, a1: float,
 
 
 def evaluate(coeffs: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray:
-    """Value (or the given derivative) of the polynomial at times t."""
-    p = np.polynomial.Polynomial(coeffs)
-    return p.deriv(derivative)(t) if derivative else p(t)
+    """Value (or the given derivative) of the polynomial at times t.
+
+    Horner's scheme on the derivative's coefficients, in numpy.polynomial's order of operations
+    (so the values are those of `np.polynomial.Polynomial(coeffs).deriv(derivative)(t)`, bit for
+    bit, a test checks it) without building its objects: this runs for every primitive.
+    """
+    c = np.asarray(coeffs, dtype=np.float64)
+    for _ in range(derivative):
+        c = c[1:] * np.arange(1, len(c))
+    t = np.asarray(t, dtype=np.float64)
+    if len(c) == 0:
+        return np.zeros_like(t)
+    out = c[-1] + t * 0
+    for ci in c[-2::-1]:
+        out = ci + out * t
+    return out

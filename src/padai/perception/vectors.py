@@ -196,6 +196,12 @@ _LANE_SAMPLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def lane_key_points(road: RoadMap, spacing_m: float, edges: bool) -> list[np.ndarray]:
     """World key points [N_i, 2] along every lane line (centrelines, and both edges if asked),
     at `spacing_m` from each lane's start plus its end; cached per road."""
+    return _lane_samples(road, spacing_m, edges)[0]
+
+
+def _lane_samples(road: RoadMap, spacing_m: float, edges: bool) -> tuple:
+    """`lane_key_points`, and the same points stacked [M, 2] with masks [M] of each line's
+    first and last point; cached per road."""
     cache = _LANE_SAMPLES.setdefault(road, {})
     key = (spacing_m, edges)
     if key not in cache:
@@ -205,25 +211,31 @@ def lane_key_points(road: RoadMap, spacing_m: float, edges: bool) -> list[np.nda
             s = np.append(np.arange(0.0, lane.path.length - 1e-6, spacing_m), lane.path.length)
             offsets = (0.0, 0.5 * lane.width_m, -0.5 * lane.width_m) if edges else (0.0,)
             lines.extend(lane.path.position(s, np.full_like(s, d)) for d in offsets)
-        cache[key] = lines
+        starts = np.cumsum([0] + [len(pts) for pts in lines])
+        first, last = np.zeros((2, starts[-1]), dtype=np.bool_)
+        first[starts[:-1]], last[starts[1:] - 1] = True, True
+        cache[key] = lines, np.concatenate(lines), first, last
     return cache[key]
 
 
 def _lane_polylines(obs: Observation, cfg: ObservationConfig) -> list[np.ndarray]:
-    """Lane vector blocks [<= V, F]: key points within sensor range, split every V vectors."""
+    """Lane vector blocks [<= V, F]: key points within sensor range, split every V vectors.
+
+    Every lane's points are transformed and turned into vectors in one batch; a block is a
+    slice of that batch within one run of consecutive in-range points of one line.
+    """
     reach = obs.scenario.sensor.range_m
-    out = []
-    for pts in lane_key_points(obs.road, cfg.lane_spacing_m, cfg.lane_edges):
-        inside = np.hypot(pts[:, 0] - obs.sensor_xy[0], pts[:, 1] - obs.sensor_xy[1]) <= reach
-        # Runs of consecutive points inside the range.
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
-        for a, b in zip(edges[::2], edges[1::2]):
-            if b - a < 2:
-                continue
-            local = to_ego_frame(obs.ego, pts[a:b]) / cfg.range_m
-            for k in range(0, b - a - 1, cfg.max_vectors):
-                out.append(_path_vectors(local[k:k + cfg.max_vectors + 1]))
-    return out
+    _, pts, first, last = _lane_samples(obs.road, cfg.lane_spacing_m, cfg.lane_edges)
+    inside = np.hypot(pts[:, 0] - obs.sensor_xy[0], pts[:, 1] - obs.sensor_xy[1]) <= reach
+    before = np.concatenate([[False], inside[:-1]]) & ~first
+    after = np.concatenate([inside[1:], [False]]) & ~last
+    runs = [(a, b) for a, b in zip(np.flatnonzero(inside & ~before),
+                                   np.flatnonzero(inside & ~after) + 1) if b - a >= 2]
+    if not runs:
+        return []
+    vectors = _path_vectors(to_ego_frame(obs.ego, pts) / cfg.range_m)  # [M - 1, F]
+    return [vectors[k:min(k + cfg.max_vectors, b - 1)]
+            for a, b in runs for k in range(a, b - 1, cfg.max_vectors)]
 
 
 def vector_observation(obs: Observation, ego_history: Sequence[EgoState],

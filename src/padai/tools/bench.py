@@ -2,7 +2,7 @@
 throughput, pinned to one core.
 
     padai bench [--episodes N] [--env-steps D] [--eval-episodes M] [--ros-ticks T]
-        [--padai-checkpoint PATH]
+        [--padai-checkpoint PATH] [--train-steps S]
 
 Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
 visibility and observation for every step); the constant-speed planner that feeds it is timed
@@ -13,7 +13,8 @@ worker, M episodes per mode) in every shipped scenario: wall time per plan call 
 episodes per minute, which on one core is the throughput of one `padai eval` worker. Last, the
 Pad-AI planner's time per decision (observation, policy, primitive, safety check) and per plan
 call, with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
-And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks.
+And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks. Last,
+`padai train`'s environment steps per second on every core (`--train-steps` per run).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import time
 import numpy as np
 
 from padai.evaluation.evaluate import EvalConfig, evaluate
-from padai.perception.visibility import occluder_edges, visible_region
 from padai.planners import ConstantSpeedPlanner, make_planner, PLANNERS
 from padai.sim.simulator import Simulator
 from padai.types import Outcome
@@ -64,14 +64,10 @@ def bench_scenario(scenario: Scenario, modes: tuple[str, ...], episodes: int) ->
                 step_s.append(time.perf_counter() - t1)
                 plan_s += t1 - t0
                 agents.append(len(sim.traffic.active()))
-                # Time the visibility polygon alone on the same scene.
-                edges = sim.perception.building_edges
+                # Time the visibility polygon alone on the same scene, as the sim builds it.
                 foot = sim.traffic.footprints()
-                if len(foot):
-                    edges = np.concatenate([edges, occluder_edges(list(foot))])
                 t2 = time.perf_counter()
-                visible_region(sim.sensor_xy(), scenario.sensor.range_m, edges,
-                               sim.config.arc_tolerance_m)
+                sim.perception.region(sim.sensor_xy(), foot)
                 vis_s.append(time.perf_counter() - t2)
                 obs = res.observation
                 if res.outcome is not Outcome.RUNNING:
@@ -147,7 +143,7 @@ def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
             print(f'{name:<15} {len(decide):>9} {ms[0][0]:>8.3f}ms {ms[0][1]:>8.3f}ms '
                   f'{ms[1][0]:>8.3f}ms {ms[1][1]:>8.3f}ms {ms[2][0]:>7.3f}ms {ms[2][1]:>7.3f}ms '
                   f'{planner.policy.startup_s * 1e3:>6.1f}ms')
-    print('target: decision p99 < 5 ms on one core')
+    print('target: decision p99 <= 2 ms on one core (issue 13)')
 
 
 def random_decisions(env, rng: np.random.Generator, steps: int) -> None:
@@ -207,6 +203,39 @@ def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
     print('target: p99 < 30 ms')
 
 
+def bench_train(steps: int, cores: set[int] | None) -> None:
+    """`padai train` throughput: environment steps per second of a crossroad run with the
+    shipped configuration (8 environment processes, evaluation off), on every core, with the
+    default 2 torch threads and with 1 (the default before issue 13), back to back. The
+    figure is the trainer's own `charts/SPS` (from the first rollout to the last update)."""
+    import csv
+    import subprocess
+    import sys
+    import tempfile
+
+    print(f'\npadai train, crossroad, shipped configuration, {steps} steps, all cores')
+    for threads in (2, 1):
+        with tempfile.TemporaryDirectory(prefix='padai-bench-train-') as tmp:
+            cmd = [sys.executable, '-m', 'padai.tools.cli', 'train', '--scenario', 'crossroad',
+                   '--total-steps', str(steps), '--out', f'{tmp}/run', '--eval-every', '0',
+                   '--eval-episodes', '1', '--no-tensorboard', '--threads', str(threads)]
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=60 + steps,
+                                  preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
+                                  else None)
+            wall_s = time.perf_counter() - t0
+            if done.returncode != 0:
+                print(f'padai train failed ({done.returncode}):\n{done.stderr[-2000:]}')
+                return
+            with open(f'{tmp}/run/scalars.csv') as stream:
+                sps = [float(row['value']) for row in csv.DictReader(stream)
+                       if row['tag'] == 'charts/SPS'][-1]  # long format: step, tag, value
+        print(f'--threads {threads}: {sps:7.1f} env steps/s ({wall_s:.0f} s with start-up and '
+              f'the final evaluation)')
+    print('issue 13: 35-70 steps/s before it (47.7 with 1 thread, 63.3 with 2, measured back '
+          'to back on 2026-12-18); target 5x')
+
+
 def run(args: argparse.Namespace) -> int:
     """`padai bench`: every part above, in order (the options are `padai bench`'s)."""
     cores = None
@@ -235,4 +264,6 @@ def run(args: argparse.Namespace) -> int:
     bench_padai(args.eval_episodes, args.padai_checkpoint)
     if args.ros_ticks > 0:
         bench_ros_realtime(args.ros_ticks, cores)
+    if args.train_steps > 0:
+        bench_train(args.train_steps, cores)
     return 0

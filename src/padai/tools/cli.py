@@ -308,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='decisions per scenario of the learning-environment timing')
     p.add_argument('--ros-ticks', type=int, default=1000,
                    help='ticks of the ROS real-time latency run (0: skip it)')
+    p.add_argument('--train-steps', type=int, default=3072,
+                   help='environment steps of each `padai train` throughput run, on every '
+                   'core, with 2 and with 1 torch thread (0: skip them)')
     p.add_argument('--padai-checkpoint', default=None,
                    help='policy of the padai planner timings (default: the shipped ones)')
     p.set_defaults(fn=cmd_bench)
