@@ -13,7 +13,13 @@ Lockstep (default): after publishing step k the sim waits for a trajectory stamp
 time, then advances; so a ROS run makes the same decisions as an in-process run. If none comes
 within `lockstep_timeout_s` of wall time, the ego brakes for that step (and a warning says so).
 Real time: the sim advances at `rate_hz` of wall time on the newest trajectory; one older than
-`stale_after_s` (simulation time) is not followed and the ego brakes in lane.
+`stale_after_s` (simulation time), or stamped ahead of the sim's clock, is not followed and the
+ego brakes in lane.
+
+A plan whose `header.frame_id` (or a Path pose's, where set) is not `frame_id` is refused. Every
+refused step says why in `EpisodeStatus.refused` (the simulator's check, 'stale: ...',
+'stamped ... ahead of the clock', 'frame_id ...', 'no trajectory') and in the log
+(a warning at most every `REFUSAL_LOG_PERIOD_S` of wall time).
 """
 
 from __future__ import annotations
@@ -35,6 +41,8 @@ from padai_ros import qos, topics
 from padai_ros.convert import (agents_msg, ego_state_msg, lane_map_msg, nanoseconds, occluders_msg,
                                OUTCOME_CODES, stamp, trajectory_from_msg, trajectory_from_path)
 from padai_ros.node import declare_parameters, guarded, param, scenario_and_road, spin_node
+
+REFUSAL_LOG_PERIOD_S = 1.0  # a warning about refused steps at most this often [s of wall time]
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,8 @@ class SimNode(Node):
         if self.p.rate_hz <= 0.0:
             raise ValueError(f'rate_hz: expected > 0, got {self.p.rate_hz}')
         self.sim: Simulator | None = None
-        self.trajectory: tuple[int, Trajectory] | None = None  # (stamp ns, newest received)
+        # (stamp ns, newest received or None, why it may not be followed or None)
+        self.trajectory: tuple[int, Trajectory | None, str | None] | None = None
         self.waiting_since = 0.0  # wall time the current step was published (lockstep)
         pub = self.create_publisher
         self.pub_clock = pub(ClockMsg, topics.CLOCK, qos.CLOCK)
@@ -113,8 +122,13 @@ class SimNode(Node):
     def running(self) -> bool:
         return self.sim is not None and self.sim.outcome is Outcome.RUNNING
 
-    def advance(self, traj: Trajectory | None) -> None:
-        res = self.sim.step(traj)
+    def advance(self, traj: Trajectory | None, missing: str = 'no trajectory') -> None:
+        step = self.sim.step_index
+        res = self.sim.step(traj, missing)
+        if res.refused:
+            self.get_logger().warning(f'step {step} (t = {self.sim.t:.1f} s): plan refused, the '
+                                      f'ego brakes: {res.refused}',
+                                      throttle_duration_sec=REFUSAL_LOG_PERIOD_S)
         self.publish_step(res.refused)
 
     def publish_step(self, refused: str | None) -> None:
@@ -139,15 +153,27 @@ class SimNode(Node):
 
     # -- the ego's command ---------------------------------------------------------------------
     def on_trajectory(self, msg: pm.Trajectory) -> None:
-        self.take(nanoseconds(msg.header.stamp), trajectory_from_msg(msg))
+        why = self._frame_problem(topics.TRAJECTORY, msg.header.frame_id)
+        self.take(nanoseconds(msg.header.stamp), None if why else trajectory_from_msg(msg), why)
 
     def on_path(self, msg: Path) -> None:
-        self.take(nanoseconds(msg.header.stamp), trajectory_from_path(msg))
+        why = self._frame_problem(topics.EXTERNAL_PATH, msg.header.frame_id) or next(
+            (self._frame_problem(f'{topics.EXTERNAL_PATH} poses[{k}]', p.header.frame_id)
+             for k, p in enumerate(msg.poses)
+             if p.header.frame_id and p.header.frame_id != self.p.frame_id), None)
+        self.take(nanoseconds(msg.header.stamp), None if why else trajectory_from_path(msg), why)
 
-    def take(self, stamp_ns: int, traj: Trajectory) -> None:
-        self.trajectory = (stamp_ns, traj)
+    def _frame_problem(self, where: str, frame_id: str) -> str | None:
+        if frame_id == self.p.frame_id:
+            return None
+        return f'{where}: frame_id {frame_id!r}, expected {self.p.frame_id!r}'
+
+    def take(self, stamp_ns: int, traj: Trajectory | None, why: str | None = None) -> None:
+        """Keep the newest plan (or why it may not be followed); in lockstep, answer the
+        waiting step with it."""
+        self.trajectory = (stamp_ns, traj, why)
         if self.p.lockstep and self.running and stamp_ns == nanoseconds(stamp(self.sim.t)):
-            self.advance(traj)
+            self.advance(traj, why or 'no trajectory')
 
     def check_lockstep_timeout(self) -> None:
         if not self.running:
@@ -161,12 +187,19 @@ class SimNode(Node):
     def tick(self) -> None:
         if not self.running:
             return
-        traj = None
+        traj, why = None, 'no trajectory'
         if self.trajectory is not None:
-            stamp_ns, newest = self.trajectory
-            if nanoseconds(stamp(self.sim.t)) - stamp_ns <= self.p.stale_after_s * 1e9:
-                traj = newest
-        self.advance(traj)
+            stamp_ns, newest, refusal = self.trajectory
+            age_ns = nanoseconds(stamp(self.sim.t)) - stamp_ns
+            if age_ns < 0:  # a stamp ahead of the clock would never go stale
+                why = (f'newest plan stamped {-age_ns / 1e9:.3f} s ahead of the clock '
+                       f'(t = {self.sim.t:.3f} s)')
+            elif age_ns > self.p.stale_after_s * 1e9:
+                why = (f'stale: the newest plan is {age_ns / 1e9:.3f} s old (stale_after_s '
+                       f'{self.p.stale_after_s:g})')
+            else:
+                traj, why = newest, refusal or why
+        self.advance(traj, why)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -76,7 +76,8 @@ def guarded(node: Node, topic: str, callback: Callable[[Any], None]) -> Callable
         try:
             callback(msg)
         except BadMessage as err:
-            node.get_logger().warning(f'{topic}: dropped a malformed message: {err}')
+            node.get_logger().warning(f'{topic}: dropped a malformed message: {err}',
+                                      throttle_duration_sec=1.0)
         except Exception:  # a bug must not kill the node; say where it happened
             node.get_logger().error(f'{topic}: dropped a message, the callback failed:\n'
                                     f'{traceback.format_exc()}')

@@ -82,6 +82,13 @@ def circle(obs, radius):
     (lambda o: dataclasses.replace(hold(o), v_mps=-hold(o).v_mps), 'reverses'),
     (lambda o: dataclasses.replace(hold(o), yaw_rad=np.linspace(0, 3, 31)), 'yaw disagrees'),
     (lambda o: circle(o, radius=3.0), 'curvature'),
+    # Teleports (issue 15): a jump of 30 m between two samples whose speeds say 1 m; a plan
+    # that is self-consistent at 300 m/s; one that starts 0.9 m ahead (within the start
+    # tolerance) to gain 0.9 m every step.
+    (lambda o: dataclasses.replace(hold(o), x_m=hold(o).x_m + 30.0 * (np.arange(31) >= 2)),
+     'samples 1 and 2 are 30.95 m apart'),
+    (lambda o: hold(o, v=300.0), 'moves the ego 30.00 m'),
+    (lambda o: dataclasses.replace(hold(o), x_m=hold(o).x_m + 0.9), 'moves the ego'),
     (lambda o: dataclasses.replace(  # stands still and turns on the spot
         hold(o, v=0.0), yaw_rad=np.where(np.arange(31) > 0, -1.57, o.ego.yaw_rad)), 'yaw turns'),
 ])

@@ -223,6 +223,51 @@ def test_sim_node_drops_a_bad_trajectory_and_follows_the_next():
         assert stack.statuses[1].step == 1 and stack.statuses[1].refused == ''
 
 
+def test_sim_node_refuses_a_plan_in_another_frame_and_says_so():
+    """A plan for the waiting step in frame 'odom' answers the step, refused with the reason
+    (lockstep), and the ego brakes."""
+    with NodeStack(nodes=('sim',)) as stack:
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.OBSERVER)
+        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        ego = convert.ego_state_from_msg(ego_states[-1])
+        pub.publish(convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s, 'odom'))
+        stack.spin_until(lambda: len(stack.statuses) >= 2, 5.0, 'the next step')
+    assert stack.statuses[1].refused == (f"{topics.TRAJECTORY}: frame_id 'odom', expected "
+                                         "'map'")
+
+
+def test_sim_node_in_real_time_does_not_follow_a_plan_stamped_ahead_or_stale():
+    """Real time: a plan stamped 100 s ahead of the clock is never followed (it would never go
+    stale); a plan of step 0 is followed until it is older than stale_after_s, then refused as
+    stale."""
+    with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 20.0}) as stack:
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.OBSERVER)
+        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        ego = convert.ego_state_from_msg(ego_states[0])
+        plan = convert.stop_trajectory(ego, 1.0, horizon_s=200.0)
+        ahead = convert.trajectory_msg(plan, ego.t_s)
+        ahead.header.stamp = convert.stamp(ego.t_s + 100.0)
+        pub.publish(ahead)
+        stack.spin_until(lambda: any('ahead of the clock' in s.refused for s in stack.statuses),
+                         5.0, 'a step refusing the plan stamped ahead')
+        pub.publish(convert.trajectory_msg(plan, ego.t_s))
+        stack.spin_until(lambda: any(s.refused.startswith('stale: ') for s in stack.statuses),
+                         5.0, 'a step refusing the stale plan')
+    reasons = [s.refused for s in stack.statuses[1:]]
+    assert all('ahead of the clock' in r or r.startswith('stale: ') or r in ('', 'no trajectory')
+               for r in reasons), reasons
+
+
 def test_sim_node_in_real_time_brakes_without_a_trajectory():
     with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 50.0}) as stack:
         ego_states = []

@@ -17,6 +17,14 @@ _LIMIT_SLACK = 1.05
 # Heading change allowed between two samples on top of curvature_max x distance [rad]: sampling
 # noise at walking pace, far below a pivot.
 _TURN_TOLERANCE_RAD = 0.05
+# How far the distance between two samples may differ from what their speeds cover (trapezoid
+# rule): this much [m] plus _SPACING_SHARE of it. Sampled plans (a path resampled, speeds
+# differentiated) agree within centimetres; a jump of metres in one sample time does not.
+_SPACING_TOLERANCE_M = 0.25
+_SPACING_SHARE = 0.25
+# How far one simulator step may move the ego beyond what its speed and acceleration limit can
+# cover in it [m]: lateral sampling error of a plan, not a shortcut.
+_STEP_TOLERANCE_M = 0.25
 
 
 def turn_in_place(x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
@@ -107,10 +115,17 @@ def stopping_trajectory(t0_s: float, v0_mps: float, decel_mps2: float, place: Pl
     return Trajectory(t0_s + tau, x, y, yaw, v, np.where(tau < t_stop, -decel_mps2, 0.0))
 
 
+def step_reach_m(v_mps: float, dt_s: float, limits: VehicleLimits) -> float:
+    """The farthest the ego may move in one step of `dt_s` from speed `v_mps` (full
+    acceleration, the limits' slack, and `_STEP_TOLERANCE_M`) [m]."""
+    return (v_mps + 0.5 * limits.accel_max_mps2 * dt_s) * dt_s * _LIMIT_SLACK + _STEP_TOLERANCE_M
+
+
 def check_timing(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
-                 start_tolerance_m: float = 1.0) -> str | None:
+                 start_tolerance_m: float = 1.0, reach_m: float = math.inf) -> str | None:
     """The part of `check_trajectory` that depends on the moment: `traj` (of valid shape)
-    must cover [now, now + dt] and start within `start_tolerance_m` of the ego."""
+    must cover [now, now + dt], start within `start_tolerance_m` of the ego, and be at most
+    `reach_m` from the ego at now + dt (`step_reach_m`: no step may teleport the ego)."""
     if traj.t_s[0] > now_s + 1e-6 or traj.t_s[-1] < now_s + dt_s - 1e-6:
         return (f'trajectory covers [{traj.t_s[0]:.3f}, {traj.t_s[-1]:.3f}] s, not '
                 f'[{now_s:.3f}, {now_s + dt_s:.3f}] s')
@@ -118,16 +133,25 @@ def check_timing(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray
     gap = float(np.hypot(x0 - ego_xy[0], y0 - ego_xy[1]))
     if gap > start_tolerance_m:
         return f'trajectory starts {gap:.2f} m from the ego (tolerance {start_tolerance_m} m)'
+    if math.isfinite(reach_m):
+        x1, y1, _, _ = traj.sample(now_s + dt_s)
+        step = float(np.hypot(x1 - ego_xy[0], y1 - ego_xy[1]))
+        if step > reach_m:
+            return (f'trajectory moves the ego {step:.2f} m in {dt_s:g} s (at most {reach_m:.2f}'
+                    f' m from its speed and acceleration limit)')
     return None
 
 
 def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.ndarray,
-                     limits: VehicleLimits, start_tolerance_m: float = 1.0) -> str | None:
+                     limits: VehicleLimits, start_tolerance_m: float = 1.0,
+                     reach_m: float = math.inf) -> str | None:
     """Why the ego must not follow `traj` from time `now_s`, or None when it may.
 
     Refuses: empty or mismatched arrays, non-finite values, non-increasing time, a plan that
-    does not cover [now, now + dt], one that starts more than `start_tolerance_m` from the ego,
-    reversing, accelerations or curvatures beyond the ego's limits, and turning in place.
+    does not cover [now, now + dt], one that starts more than `start_tolerance_m` from the ego
+    or moves it more than `reach_m` in this step, reversing, accelerations beyond the ego's
+    limits, samples farther apart (or closer) than their speeds cover, curvatures beyond the
+    limit, and turning in place.
     """
     n = len(traj.t_s)
     arrays = (traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2)
@@ -140,7 +164,7 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
     dt = np.diff(traj.t_s)
     if (dt <= 0.0).any():
         return 'trajectory time is not strictly increasing'
-    why = check_timing(traj, now_s, dt_s, ego_xy, start_tolerance_m)
+    why = check_timing(traj, now_s, dt_s, ego_xy, start_tolerance_m, reach_m)
     if why is not None:
         return why
     if (traj.v_mps < -1e-6).any():
@@ -152,6 +176,12 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
         return f'deceleration {-accel.min():.2f} m/s^2 exceeds {limits.brake_max_mps2} m/s^2'
     dx, dy = np.diff(traj.x_m), np.diff(traj.y_m)
     ds = np.hypot(dx, dy)
+    covered = 0.5 * (traj.v_mps[:-1] + traj.v_mps[1:]) * dt  # what the speeds cover
+    off = np.abs(ds - covered) - (_SPACING_TOLERANCE_M + _SPACING_SHARE * covered)
+    if off.max() > 0.0:
+        k = int(np.argmax(off))
+        return (f'samples {k} and {k + 1} are {ds[k]:.2f} m apart in {dt[k]:.3f} s, but their '
+                f'speeds cover {covered[k]:.2f} m')
     moving = ds > 0.05
     if moving.any():
         # A car moves where it points: yaw must follow the direction of travel...

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from padai.decision.trajectory import check_timing, check_trajectory, Trajectory
+from padai.decision.trajectory import check_timing, check_trajectory, step_reach_m, Trajectory
 from padai.perception.sensor import Perception, PerceptionConfig, sensor_origin, WorldAgents
 from padai.types import EgoState, GroundTruth, Observation, ObservedAgent, Outcome
 from padai.world.geometry import box_corners_one, convex_overlap
@@ -118,13 +118,14 @@ class Simulator:
         self.traffic.activate(self.t)
         return self._observe(refused=None)
 
-    def step(self, trajectory: Trajectory | None) -> StepResult:
-        """Follow `trajectory` for one step (or brake in lane if it is refused)."""
+    def step(self, trajectory: Trajectory | None, missing: str = 'no trajectory') -> StepResult:
+        """Follow `trajectory` for one step (or brake in lane if it is refused); with none,
+        brake and report `missing` as the step's refusal (why there is none)."""
         if self.outcome is not Outcome.RUNNING:
             raise RuntimeError('episode is over; call reset()')
         sc, dt = self.scenario, self.scenario.dt_s
         ego = self.ego
-        refused = 'no trajectory' if trajectory is None else self._check(trajectory)
+        refused = missing if trajectory is None else self._check(trajectory)
         self.traffic.step(dt, np.array([ego.x_m, ego.y_m, ego.yaw_rad]),
                           (sc.ego.length_m, sc.ego.width_m), ego.v_mps, ego.s_m)
         self.ego = self._move_ego(trajectory if refused is None else None)
@@ -141,14 +142,14 @@ class Simulator:
         """`check_trajectory` of `traj` now. A trajectory followed step after step (a motion
         primitive) has its shape checked once: while its arrays hold the same bytes as when it
         passed, only the moment-dependent part (`check_timing`) runs again."""
-        ego = self.ego
+        ego, dt, limits = self.ego, self.scenario.dt_s, self.scenario.ego.limits
         ego_xy = np.array([ego.x_m, ego.y_m])
+        reach = step_reach_m(ego.v_mps, dt, limits)
         arrays = b''.join(np.ascontiguousarray(a).tobytes() for a in (
             traj.t_s, traj.x_m, traj.y_m, traj.yaw_rad, traj.v_mps, traj.a_mps2))
         if self._shape_ok is not None and self._shape_ok == arrays:
-            return check_timing(traj, self.t, self.scenario.dt_s, ego_xy)
-        why = check_trajectory(traj, self.t, self.scenario.dt_s, ego_xy,
-                               self.scenario.ego.limits)
+            return check_timing(traj, self.t, dt, ego_xy, reach_m=reach)
+        why = check_trajectory(traj, self.t, dt, ego_xy, limits, reach_m=reach)
         self._shape_ok = arrays if why is None else None
         return why
 
