@@ -271,11 +271,28 @@ def _say(line: str) -> None:
 
 def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[list[float]],
              wall_s: float) -> dict:
+    """The results of the finished episodes `runs` (the first ones of the run, in order)."""
     from padai.evaluation.evaluate import assemble_results, EvalConfig
 
     config = EvalConfig(args.scenario, args.external_planner or args.planner, args.checkpoint,
-                        args.episodes, args.seed)
-    return assemble_results(scenario, config, runs, times, 1, wall_s)
+                        len(runs), args.seed)
+    results = assemble_results(scenario, config, runs, times, 1, wall_s)
+    results['stepping'] = 'lockstep' if args.lockstep else 'realtime'
+    return results
+
+
+def _write_partial(scenario, args: argparse.Namespace, runs: list[dict],
+                   times: list[list[float]], wall_s: float, planned: int, why: str) -> None:
+    """A run that stopped early keeps its finished episodes: their results, marked `partial`
+    (how many were planned, why it stopped), in --json."""
+    from padai.evaluation.evaluate import write_results
+
+    if args.json is None or not runs:
+        return
+    results = _results(scenario, args, runs, times, wall_s)
+    results['partial'] = {'planned_episodes': planned, 'stopped_because': why}
+    _say(f'wrote the {len(runs)} finished of {planned} episodes (partial) to '
+         f'{write_results(results, args.json)}')
 
 
 def _check_ros_environment() -> None:
@@ -356,6 +373,7 @@ def up(args: argparse.Namespace) -> int:
     supervisor = Supervisor(run_dir, env, () if lock.fd is None else (lock.fd,), _say)
     signals = SignalFlag()
     status, t0 = 1, time.perf_counter()
+    runs, times, stopped = [], [], ''  # the finished episodes, and why the run stopped early
     _say(f'ROS_DOMAIN_ID={lock.domain_id}, {len(nodes)} nodes '
          f'({", ".join(n.name for n in nodes)}), logs in {run_dir}')
     try:
@@ -374,7 +392,6 @@ def up(args: argparse.Namespace) -> int:
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
             runner.wait_ready([n.name for n in nodes])
             _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
-            runs, times = [], []
             for k, (index, mode, seed) in enumerate(jobs):
                 run, plan_times = runner.run_episode(args.scenario, index, mode, seed,
                                                     scenario.timing == 'trigger')
@@ -386,7 +403,6 @@ def up(args: argparse.Namespace) -> int:
             for lack in runner.wait_recorded():
                 _say(f'warning: the bag may miss messages: the recorder stored {lack}')
         results = _results(scenario, args, runs, times, time.perf_counter() - t0)
-        results['stepping'] = 'lockstep' if args.lockstep else 'realtime'
         results['tick_latency_ms'] = latency
         print(format_summary(results))
         if 'p50_ms' in latency:
@@ -397,15 +413,21 @@ def up(args: argparse.Namespace) -> int:
             print(f'wrote {write_results(results, args.json)}')
         status = 0
     except NodeCrashed as crash:
-        _say(crash.report())
+        stopped = crash.report()
+        _say(stopped)
     except (StackError, OSError) as err:
-        _say(f'error: {err}')
+        stopped = f'error: {err}'
+        _say(stopped)
     except Interrupted as stop:
-        _say(f'{stop}: stopping')
+        stopped = f'{stop}: stopping'
+        _say(stopped)
         status = 128 + stop.signum
     finally:
         took = supervisor.shutdown()
         _say(f'stopped {len(supervisor.children)} nodes in {took:.2f} s')
+        if status != 0:
+            _write_partial(scenario, args, runs, times, time.perf_counter() - t0, len(jobs),
+                           stopped.splitlines()[0] if stopped else 'stopped')
         signals.restore()
         lock.close()
         if status == 0:

@@ -9,6 +9,9 @@ program standing in for a node.
   Killing groups, not pids, also ends whatever a node started itself.
 - A node's stdout and stderr go to files in the run directory; a crash report quotes the
   tail of its stderr.
+- Nodes die with their orchestrator: on Linux each is started with a parent-death signal
+  (SIGTERM, `prctl(PR_SET_PDEATHSIG)`), so even a SIGKILL of `padai stack up` leaves no sim
+  driving and no recorder writing on its own.
 - Domain ids are locked exactly as `scripts/with_ros_domain.sh` does (same range, lock files
   and environment variables), so orchestrated runs, test runs and the script never share a
   DDS domain. The lock descriptor is handed to every node, so the id stays taken while any of
@@ -17,10 +20,12 @@ program standing in for a node.
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -122,6 +127,14 @@ def tail(path: Path, lines: int = 20) -> list[str]:
         return []
 
 
+_PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h)
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the process that started it dies."""
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
 class Supervisor:
     """Starts node processes, restarts or reports the ones that exit, stops them all.
 
@@ -141,7 +154,9 @@ class Supervisor:
         with open(out, 'wb') as fout, open(err, 'wb') as ferr:
             proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=fout, stderr=ferr,
                                     env=self.env, start_new_session=True,
-                                    pass_fds=self.pass_fds)
+                                    pass_fds=self.pass_fds,
+                                    preexec_fn=(_die_with_parent if sys.platform == 'linux'
+                                                else None))
         self._groups.append(proc.pid)
         return Child(spec, proc, err, restarts)
 

@@ -25,8 +25,9 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 # sim time 0.1 k [s]; step 1 is refused; the last step's outcome is success for an even seed,
 # collision for an odd one, and its EgoState comes after its status (topics keep no common
 # order); a seed divisible by 3 is untimed. With `stall`, only step 0 is published. Each reset
-# touches `<marker>`.
+# touches `<marker>`. With `die_on_reset` N > 0, the N-th reset kills the process (exit 5).
 FAKE_SIM = """
+import os
 import sys
 from pathlib import Path
 
@@ -45,6 +46,8 @@ class FakeSim(Node):
         self.steps = self.declare_parameter('steps', 4).value
         self.stall = self.declare_parameter('stall', False).value
         self.marker = self.declare_parameter('marker', '').value
+        self.die_on_reset = self.declare_parameter('die_on_reset', 0).value
+        self.resets = 0
         self.status = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS, qos.OBSERVER)
         self.ego = self.create_publisher(EgoState, topics.EGO_STATE, qos.OBSERVER)
         self.create_service(ResetEpisode, topics.RESET_EPISODE, self.reset)
@@ -52,6 +55,10 @@ class FakeSim(Node):
         self.create_timer(0.01, self.step)
 
     def reset(self, request, response):
+        self.resets += 1
+        if self.resets == self.die_on_reset:
+            print('fake_sim: dying on purpose', file=sys.stderr, flush=True)
+            os._exit(5)
         self.job, self.k = request, 0
         if self.marker:
             Path(self.marker).touch()
@@ -227,6 +234,47 @@ def test_episodes_against_a_fake_sim_give_the_eval_json(tmp_path):
     # Nodes that stop on SIGINT are gone within the first grace period.
     took = float(re.search(r'stopped 2 nodes in ([0-9.]+) s', stderr).group(1))
     assert took < 2.0, stderr
+
+
+def test_a_node_crash_keeps_the_finished_episodes_in_the_json(tmp_path):
+    """The sim dies at the third reset: the two finished episodes are written, marked partial."""
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
+         'parameters': {'die_on_reset': 3}}])
+    out = tmp_path / 'results.json'
+    proc = stack_up('--stack', stack, '--scenario', 'overtake', '--planner', 'constant_speed',
+                    '--episodes', 4, '--seed', 10, '--json', out)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    res = load_results(out)
+    assert [r['seed'] for r in res['runs']] == [10, 11] and res['episodes'] == 2
+    assert res['partial']['planned_episodes'] == 4
+    assert res['partial']['stopped_because'].startswith("node 'sim' exited with code 5")
+    assert 'wrote the 2 finished of 4 episodes (partial)' in stderr
+
+
+def test_nodes_die_with_a_killed_orchestrator(tmp_path):
+    """SIGKILL of padai stack up (no chance to stop anything) still ends every node."""
+    marker = tmp_path / 'reset'
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
+         'parameters': {'stall': True, 'marker': str(marker)}},
+        {'name': 'planner', 'executable': script(tmp_path, 'fake_planner', FAKE_PLANNER)},
+    ])
+    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    deadline = time.monotonic() + 60
+    while not marker.exists():  # the first episode is running, and stalls
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, 'the fake sim was never reset'
+        time.sleep(0.05)
+    children = descendants(proc.pid)
+    assert len(children) >= 2
+    proc.kill()
+    proc.communicate(timeout=10)
+    deadline = time.monotonic() + 5.0
+    while alive(children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(children), alive(children)
 
 
 @pytest.mark.parametrize('content, words', [
