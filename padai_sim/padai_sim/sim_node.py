@@ -25,6 +25,7 @@ refused step says why in `EpisodeStatus.refused` (the simulator's check, 'stale:
 from __future__ import annotations
 
 import time
+import traceback
 from dataclasses import dataclass
 
 from nav_msgs.msg import Path
@@ -93,15 +94,20 @@ class SimNode(Node):
 
     # -- episodes ------------------------------------------------------------------------------
     def start(self, scenario: str, mode: str | None, seed: int) -> None:
+        """Start an episode. Everything is checked (the scenario loaded, the episode reset) on
+        a simulator of its own before it replaces the running one, so a refused request
+        leaves the sim as it was."""
         sc, _ = scenario_and_road(scenario)
-        if self.sim is None or self.sim.scenario is not sc:
-            self.sim = Simulator(sc)
-            self.pub_map.publish(lane_map_msg(self.sim.road, self.p.frame_id))
+        new = self.sim is None or self.sim.scenario is not sc
+        sim = Simulator(sc) if new else self.sim
+        sim.reset(mode, seed)  # checks the mode and seed before it changes anything
+        self.sim = sim
+        if new:
+            self.pub_map.publish(lane_map_msg(sim.road, self.p.frame_id))
             self.pub_static.publish(occluders_msg(
-                0.0, self.sim.buildings, [b.building_id for b in sc.buildings],
+                0.0, sim.buildings, [b.building_id for b in sc.buildings],
                 pm.Occluder.STATIC_BUILDING, self.p.frame_id))
         self.scenario_name = scenario
-        self.sim.reset(mode, seed)
         self.trajectory = None
         self.get_logger().info(f'episode {sc.name}/{self.sim.mode} seed {seed}')
         self.publish_step(refused=None)
@@ -113,6 +119,13 @@ class SimNode(Node):
                        int(request.seed))
         except (ValueError, OSError) as err:  # ConfigError is a ValueError
             response.success, response.message = False, str(err)
+            self.get_logger().warning(f'{topics.RESET_EPISODE}: refused: {err}')
+            return response
+        except Exception as err:  # a request must never kill the node: answer, keep serving
+            response.success = False
+            response.message = f'reset failed: {type(err).__name__}: {str(err)[:200]}'
+            self.get_logger().error(f'{topics.RESET_EPISODE}: {response.message}\n'
+                                    f'{traceback.format_exc()}')
             return response
         response.success = True
         response.message = f'{self.sim.scenario.name}/{self.sim.mode} seed {self.sim.seed}'

@@ -17,6 +17,7 @@ from padai.sim.simulator import Simulator
 from padai.types import Outcome
 from padai.world.scenario import load_scenario
 from padai_msgs import msg as pm
+from padai_msgs.srv import ResetEpisode
 from padai_ros import convert, qos, topics
 
 REPO = FilePath(__file__).resolve().parents[2]
@@ -221,6 +222,35 @@ def test_sim_node_drops_a_bad_trajectory_and_follows_the_next():
         pub.publish(good)
         stack.spin_until(lambda: len(stack.statuses) >= 2, 5.0, 'the next step')
         assert stack.statuses[1].step == 1 and stack.statuses[1].refused == ''
+
+
+def test_sim_node_refuses_bad_resets_and_keeps_its_episode():
+    """A reset to an unknown mode of another scenario, to a file that is no scenario, or to
+    an unknown scenario is answered with the reason; the running episode (and the simulator)
+    are untouched and keep stepping."""
+    with NodeStack(nodes=('sim',)) as stack:
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.OBSERVER)
+        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        answers = []
+        for request in (ResetEpisode.Request(scenario='crossroad', mode='yielding', seed=1),
+                        ResetEpisode.Request(scenario='/etc/hostname', mode='', seed=2 ** 64 - 1),
+                        ResetEpisode.Request(scenario='no_such_scenario', mode='', seed=1)):
+            future = stack.reset_client.call_async(request)
+            stack.spin_until(future.done, 10.0, 'reset response')
+            answers.append(future.result())
+        ego = convert.ego_state_from_msg(ego_states[-1])
+        pub.publish(convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s))
+        stack.spin_until(lambda: len(stack.statuses) >= 2, 5.0, 'the next step')
+    assert [a.success for a in answers] == [False, False, False]
+    assert "unknown mode 'yielding'" in answers[0].message
+    assert 'no_such_scenario' in answers[2].message
+    assert stack.statuses[1].scenario == 't_intersection' and stack.statuses[1].step == 1
+    assert stack.statuses[1].refused == ''
 
 
 def test_sim_node_refuses_a_plan_in_another_frame_and_says_so():
