@@ -17,6 +17,9 @@ from the statuses, its mean speed from the EgoState speeds, its plan times from 
 Decision.compute_time_s of the steps before the terminal one. The results are those of
 `padai eval` (`padai.evaluation.evaluate.assemble_results`, schema version 1, one worker).
 
+Every node, and the orchestrator's own participant, talk over the loopback interface only
+(`padai_ros.network`) unless `--network`.
+
 With an outside planner (`--external-planner NAME`) the nodes with `disabled_if:
 external_planner` (the shipped planner node) do not run; of `connected_topics` the planner
 node's outputs (`PLANNER_OUTPUTS`) are not waited for, but a publisher on one of
@@ -38,6 +41,7 @@ from typing import Callable
 from padai.config import ConfigError
 from padai.shipped import models_dir, shipped_policy
 from padai_ros import topics
+from padai_ros.network import dds_environment, PROFILE_VARIABLES
 from padai_ros.stack_file import (DEFAULT_STACK, enabled, load_stack, process_spec, Settings,
                                   variables_of)
 from padai_ros.supervise import DomainLock, Interrupted, NodeCrashed, SignalFlag, Supervisor
@@ -243,10 +247,13 @@ class EpisodeRunner:
         end = terminal()
         end_s = end.sim_time_s
         before_s = max((s.sim_time_s for s in ours() if s.sim_time_s < end_s), default=None)
-        # The last steps' ego states and decisions come on topics of their own, maybe later.
+        # The last steps' ego states, decisions and plans come on topics of their own, maybe
+        # after the terminal status: wait for them (the latency probe holds the ticks whose
+        # plan it has not seen yet; none are awaited in a run where no plan ever came).
         self._spin_until(lambda: any(_stamp_s(e.header) >= end_s - 1e-9 for e in self.egos) and (
             before_s is None or not self.decisions
-            or any(_stamp_s(d.header) >= before_s - 1e-9 for d in self.decisions)),
+            or any(_stamp_s(d.header) >= before_s - 1e-9 for d in self.decisions))
+            and not (self.latency.ticks and self.latency.latencies_s),
             self.settings.tail_wait_s, None)
         speeds = {_stamp_s(e.header): e.speed_mps for e in self.egos
                   if _stamp_s(e.header) <= end_s + 1e-9}
@@ -367,9 +374,11 @@ def up(args: argparse.Namespace) -> int:
     run_dir = Path(tempfile.mkdtemp(prefix='padai-stack-'))
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id), PYTHONUNBUFFERED='1',
                RCUTILS_COLORIZED_OUTPUT='0')
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = dds_environment(env, args.network)
     env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # for our own node
+    for name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', *PROFILE_VARIABLES):  # for our own node
+        if name in env:
+            os.environ[name] = env[name]
     supervisor = Supervisor(run_dir, env, () if lock.fd is None else (lock.fd,), _say)
     signals = SignalFlag()
     status, t0 = 1, time.perf_counter()

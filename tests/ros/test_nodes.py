@@ -2,6 +2,7 @@
 another stack can drive the ego with nav_msgs/Path."""
 
 import math
+import time
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -251,6 +252,31 @@ def test_sim_node_refuses_bad_resets_and_keeps_its_episode():
     assert 'no_such_scenario' in answers[2].message
     assert stack.statuses[1].scenario == 't_intersection' and stack.statuses[1].step == 1
     assert stack.statuses[1].refused == ''
+
+
+def test_sim_node_drops_a_huge_plan_unread_and_follows_the_next():
+    """A 100,000-point plan (about 11 MB) for the waiting step is dropped before it is
+    decoded; the good plan after it is followed at once."""
+    with NodeStack(nodes=('sim',)) as stack:
+        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+        ego_states = []
+        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                        qos.OBSERVER)
+        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+        stack.reset('t_intersection', 'none', 0)
+        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        ego = convert.ego_state_from_msg(ego_states[-1])
+        huge = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0, horizon_s=10_000.0),
+                                      ego.t_s)
+        assert len(huge.points) > 100_000
+        good = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
+        pub.publish(huge)
+        pub.publish(good)
+        t0 = time.monotonic()
+        stack.spin_until(lambda: len(stack.statuses) >= 2, 10.0, 'the next step')
+        took = time.monotonic() - t0
+    assert stack.statuses[1].step == 1 and stack.statuses[1].refused == ''
+    assert took < 3.0, took
 
 
 def test_sim_node_refuses_a_plan_in_another_frame_and_says_so():

@@ -253,6 +253,32 @@ def test_a_node_crash_keeps_the_finished_episodes_in_the_json(tmp_path):
     assert 'wrote the 2 finished of 4 episodes (partial)' in stderr
 
 
+def test_no_socket_of_a_run_is_bound_beyond_loopback(tmp_path):
+    """The orchestrator and every node bind their DDS sockets to the loopback interface (or a
+    multicast group joined there), none to 0.0.0.0 or an outside address."""
+    from padai_ros.network import beyond_loopback
+    marker = tmp_path / 'reset'
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
+         'parameters': {'stall': True, 'marker': str(marker)}},
+        {'name': 'planner', 'executable': script(tmp_path, 'fake_planner', FAKE_PLANNER)},
+    ])
+    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    try:
+        deadline = time.monotonic() + 60
+        while not marker.exists():  # connected: the first episode is running, and stalls
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, 'the fake sim was never reset'
+            time.sleep(0.05)
+        processes = [psutil.Process(proc.pid)] + descendants(proc.pid)
+        sockets = [c for p in processes for c in p.net_connections(kind='inet')]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert len(sockets) >= 6, sockets  # three participants, two or more sockets each
+    assert not beyond_loopback({c.laddr.ip for c in sockets}), sockets
+
+
 def test_nodes_die_with_a_killed_orchestrator(tmp_path):
     """SIGKILL of padai stack up (no chance to stop anything) still ends every node."""
     marker = tmp_path / 'reset'

@@ -348,6 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
                    '(default: padai_bringup/config/stack.yaml)')
     p.add_argument('--domain-id', type=int, default=None, metavar='N', help='ROS_DOMAIN_ID '
                    '(default: a free one, locked as scripts/with_ros_domain.sh does)')
+    p.add_argument('--network', action='store_true', help='DDS on every interface (nodes on '
+                   'several hosts); default: the loopback interface only')
     p.set_defaults(fn=cmd_stack_up)
     return parser
 
