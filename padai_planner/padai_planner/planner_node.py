@@ -7,10 +7,12 @@ that is the answer lockstep waits for), the same as a `nav_msgs/Path`, a MarkerA
 and the `Decision` debug message. Pad-AI: policy inference (onnxruntime), motion primitive and
 RSS gating by the safety interaction mechanism, on the predictions of the prediction node.
 
-Stale inputs: when the ego state of a step is newer than the newest perception by more than
-`stale_after_s` (simulation time), or (if `input_timeout_s` > 0) its other inputs have not come
-`input_timeout_s` of wall time after it, the node publishes a stopping trajectory for that step
-rather than nothing.
+Stale inputs: when the ego state of a step is newer than the newest message of any other input
+(visible region, observed agents, and the predictions where they come from the prediction node)
+by more than `stale_after_s` (simulation time), or (if `input_timeout_s` > 0) its other inputs
+have not come `input_timeout_s` of wall time after it, the node publishes a stopping trajectory
+for that step rather than nothing. An ego state older than the one before (a new episode: sim
+time starts again) forgets the inputs' stamps.
 """
 
 from __future__ import annotations
@@ -96,7 +98,8 @@ class PlannerNode(Node):
             inputs.append('predictions')
         self.inputs = StepInputs(tuple(inputs))
         self.newest_ego: tuple[int, float, pm.EgoState] | None = None  # ns, wall, msg
-        self.newest_perception_ns = -1
+        # The newest stamp of each input but the ego state and status [ns] (-1: none yet).
+        self.newest_ns = {name: -1 for name in inputs if name not in ('ego', 'status')}
         self.scenario = None
         self.pub_traj = self.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
         self.pub_path = self.create_publisher(Path, topics.PATH, qos.STEP)
@@ -131,11 +134,13 @@ class PlannerNode(Node):
         return self.planners[scenario_name]
 
     def note_arrival(self, name: str, ns: int, msg) -> None:
-        """What the stale-input check needs: the newest ego state and perception stamp."""
+        """What the stale-input check needs: the newest ego state and input stamps."""
         if name == 'ego':
+            if self.newest_ego is not None and ns < self.newest_ego[0]:  # a new episode
+                self.newest_ns = dict.fromkeys(self.newest_ns, -1)
             self.newest_ego = (ns, time.monotonic(), msg)
-        elif name in ('region', 'agents'):
-            self.newest_perception_ns = ns
+        elif name in self.newest_ns:
+            self.newest_ns[name] = max(ns, self.newest_ns[name])
 
     def plan(self, got: dict) -> None:
         t0 = time.perf_counter()
@@ -172,14 +177,16 @@ class PlannerNode(Node):
         ns, arrived, msg = self.newest_ego
         if ns <= self.inputs.done_ns:
             return
-        late = ns - self.newest_perception_ns > self.p.stale_after_s * 1e9
+        oldest = min(self.newest_ns, key=self.newest_ns.get)  # the input furthest behind
+        age_ns = ns - max(self.newest_ns[oldest], 0)
+        late = age_ns > self.p.stale_after_s * 1e9
         waited = (self.p.input_timeout_s > 0.0
                   and time.monotonic() - arrived > self.p.input_timeout_s)
         if not (late or waited):
             return
         self.inputs.mark_done(ns)
         ego = ego_state_from_msg(msg)
-        why = (f'perception is {(ns - self.newest_perception_ns) / 1e9:.2f} s old' if late
+        why = (f'{oldest} is {age_ns / 1e9:.2f} s old' if late
                else f'inputs incomplete after {self.p.input_timeout_s} s')
         self.get_logger().warning(f'stale inputs at t = {ego.t_s:.1f} s ({why}): stopping')
         self.publish(ego.t_s, self.stop(ego), STOP_FIELDS | {'trigger': 'stale inputs'}, 0.0,

@@ -180,6 +180,24 @@ def test_prediction_node_drops_a_history_out_of_order():
         assert len(feed.got[0].predictions) == len(world.steps[k + 1]['observed'].agents)
 
 
+def test_planner_node_stops_the_ego_when_predictions_stop_coming():
+    """padai with the prediction node: perception keeps coming but predictions never do; once
+    the ego state is more than stale_after_s newer than the newest prediction (none: 0), the
+    node publishes a stop for its newest step (before that it waits: lockstep must not depend
+    on load)."""
+    world = World()
+    with NodeStack('padai', nodes=('planner',)) as stack:
+        feed = Feeder(stack, ('ego', 'region', 'observed', 'status'), pm.Trajectory,
+                      topics.TRAJECTORY)
+        for k in range(6):
+            feed.send(world.steps[k])
+        feed.expect(1, 'a stopping trajectory')
+        stack.spin_until(lambda: bool(stack.decisions), 5.0, 'the decision')
+    assert convert.seconds(feed.got[0].header.stamp) >= 0.4 - 1e-9  # 0.4 s: predictions -1
+    assert stack.decisions[-1].trigger == 'stale inputs'
+    assert convert.trajectory_from_msg(feed.got[0]).v_mps[-1] == 0.0
+
+
 def test_planner_node_drops_an_empty_region_then_plans():
     world = World()
     with NodeStack('emp', nodes=('planner',)) as stack:
