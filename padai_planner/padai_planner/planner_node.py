@@ -233,7 +233,7 @@ def markers(t: float, traj: Trajectory, polygon, frame_id: str) -> MarkerArray:
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(PlannerNode, args)
+    return spin_node(PlannerNode, args, errors=(ValueError,))  # ConfigError too
 
 
 if __name__ == '__main__':

@@ -63,7 +63,7 @@ class PredictionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(PredictionNode, args)
+    return spin_node(PredictionNode, args, errors=(ValueError,))  # ConfigError too
 
 
 if __name__ == '__main__':

@@ -87,7 +87,7 @@ class VisibilityNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(VisibilityNode, args)
+    return spin_node(VisibilityNode, args, errors=(ValueError,))  # ConfigError too
 
 
 if __name__ == '__main__':

@@ -232,7 +232,7 @@ def bounded(kind, take):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(SimNode, args)
+    return spin_node(SimNode, args, errors=(ValueError,))  # ConfigError too
 
 
 if __name__ == '__main__':

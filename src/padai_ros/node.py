@@ -168,22 +168,24 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
               close: Callable[[Node], str] | None = None) -> int:
     """Initialise rclpy, make the node and spin it until shutdown (Ctrl-C, SIGTERM), or until
     the future `until(node)` is done; then `close(node)` (its return value is logged) and
-    clean up. An error of a type in `errors` (a bad parameter or path) is one line on stderr,
-    `<node>: <error>`, and exit status 1; other exits are 0."""
+    clean up. An error of a type in `errors` (a bad parameter, path or file) while the node is
+    made is one line on stderr, `<node>: <error>`, and exit status 1 (an error while it spins
+    keeps its traceback: that is a bug); other exits are 0."""
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     try:
-        node = make()
+        try:
+            node = make()
+        except (ParameterException, *errors) as err:
+            name = getattr(make, '__name__', 'node')
+            print(f'{_snake(name)}: {err}', file=sys.stderr)
+            return 1
         if until is None:
             rclpy.spin(node)
         else:
             rclpy.spin_until_future_complete(node, until(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterException, *errors) as err:
-        name = getattr(make, '__name__', 'node')
-        print(f'{_snake(name)}: {err}', file=sys.stderr)
-        return 1
     finally:
         if node is not None:
             if close is not None:

@@ -180,6 +180,28 @@ def test_prediction_node_drops_a_history_out_of_order():
         assert len(feed.got[0].predictions) == len(world.steps[k + 1]['observed'].agents)
 
 
+@pytest.mark.parametrize('node, params, words', [
+    ('padai_planner.planner_node', ['planner:=padai', 'checkpoint:={bad}', 'scenario:=crossroad'],
+     'planner_node: {bad}: cannot be read as a checkpoint'),
+    ('padai_planner.planner_node', ['planner:=nope'], "planner_node: unknown planner 'nope'"),
+    ('padai_sim.sim_node', ['scenario:=no_such_scenario', 'autostart:=true'],
+     'sim_node: no_such_scenario'),
+])
+def test_a_node_with_a_bad_parameter_exits_with_one_line(tmp_path, node, params, words):
+    """A bad checkpoint, planner or scenario: exit status 1 and one line naming it, no
+    traceback (the orchestrator quotes that line in its crash report)."""
+    import subprocess
+    import sys
+    bad = tmp_path / 'bad.pt'
+    bad.write_bytes(b'not a checkpoint')
+    args = [a.format(bad=bad) for p in params for a in ('-p', p)]
+    done = subprocess.run([sys.executable, '-m', node, '--ros-args', *args],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1, done.stderr
+    assert words.format(bad=bad) in done.stderr and 'Traceback' not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
 def test_planner_node_stops_the_ego_when_predictions_stop_coming():
     """padai with the prediction node: perception keeps coming but predictions never do; once
     the ego state is more than stale_after_s newer than the newest prediction (none: 0), the
