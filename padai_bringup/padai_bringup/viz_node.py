@@ -12,15 +12,22 @@ same stamp are in: an agent is observed when it is in the observed agents with
 `time_since_seen_s == 0` (inside the visible region now), hidden otherwise. Predictions need the
 observed agents of their stamp too (for the footprint sizes). A malformed message is dropped
 with a warning naming the topic and the field (`padai_ros.node.guarded`).
+
+A spawned viewer is watched (every `VIEWER_CHECK_PERIOD_S`): if it exits while the node runs
+(no display, closed window), the node logs why and exits with status 1, one line on stderr,
+so that `padai stack up` reports it (and restarts the node if its entry says so).
 """
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from padai.tools import rerun_log as rl
 from padai_msgs import msg as pm
 from padai_ros import convert, qos, topics
 from padai_ros.node import declare_parameters, guarded, spin_node, StepInputs
+
+VIEWER_CHECK_PERIOD_S = 1.0  # how often a spawned viewer is checked [s of wall time]
 
 
 class VizNode(Node):
@@ -48,7 +55,20 @@ class VizNode(Node):
                 (pm.EpisodeStatus, topics.EPISODE_STATUS, qos.OBSERVER, self.on_status))
         self.subs = [self.create_subscription(kind, topic, guarded(self, topic, cb), profile)
                      for kind, topic, profile, cb in subs]
+        if self.viewer is not None:
+            self.create_timer(VIEWER_CHECK_PERIOD_S, self.check_viewer,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'logging to Rerun: {self.params}')
+
+    def check_viewer(self) -> None:
+        """SystemExit (status 1, its message on stderr) once the spawned viewer has exited."""
+        code = self.viewer.poll()
+        if code is not None:
+            why = (f'viz_node: the spawned Rerun viewer exited with code {code} (no display? '
+                   'closed?); nothing is shown any more')
+            self.get_logger().error(why)
+            self.viewer = None
+            raise SystemExit(why)
 
     def at(self, stamp) -> None:
         rl.set_time(self.rec, convert.seconds(stamp))

@@ -127,3 +127,12 @@ def test_viz_node_logs_the_stack_and_drops_a_malformed_message(viz, capfd):
     assert any(hidden)  # crossroad 'both' starts with its two cars hidden
 
 
+def test_viz_node_exits_saying_so_when_its_viewer_dies(viz):
+    """A spawned viewer that exits (here a stand-in process that exits with code 3): the node
+    stops with that reason, for padai stack up to report."""
+    import subprocess
+    node, _, _, _ = viz
+    node.viewer = subprocess.Popen(['sh', '-c', 'exit 3'])
+    node.viewer.wait()
+    with pytest.raises(SystemExit, match='viewer exited with code 3'):
+        node.check_viewer()
