@@ -13,6 +13,10 @@ by more than `stale_after_s` (simulation time), or (if `input_timeout_s` > 0) it
 have not come `input_timeout_s` of wall time after it, the node publishes a stopping trajectory
 for that step rather than nothing. An ego state older than the one before (a new episode: sim
 time starts again) forgets the inputs' stamps.
+
+With `scenario` set, the planner (and its policy) is built before the node creates any
+publisher or subscription, so that a stack waiting for the trajectory topic (`padai stack up`'s
+readiness) never starts an episode while the model is still loading.
 """
 
 from __future__ import annotations
@@ -101,6 +105,8 @@ class PlannerNode(Node):
         # The newest stamp of each input but the ego state and status [ns] (-1: none yet).
         self.newest_ns = {name: -1 for name in inputs if name not in ('ego', 'status')}
         self.scenario = None
+        if self.p.scenario:  # before any topic exists: a stack that sees them sees a loaded model
+            self.make(self.p.scenario)
         self.pub_traj = self.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
         self.pub_path = self.create_publisher(Path, topics.PATH, qos.STEP)
         self.pub_decision = self.create_publisher(pm.Decision, topics.DECISION, qos.STEP)
@@ -113,8 +119,6 @@ class PlannerNode(Node):
             subs.append(('predictions', pm.PredictionArray, topics.PREDICTIONS))
         subscribe_steps(self, self.inputs, subs, self.plan, qos.STEP, self.note_arrival)
         self.create_timer(0.05, self.check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if self.p.scenario:
-            self.make(self.p.scenario)
 
     def make(self, scenario_name: str):
         """The planner for an episode of this scenario (built once per scenario)."""

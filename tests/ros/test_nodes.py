@@ -202,6 +202,25 @@ def test_a_node_with_a_bad_parameter_exits_with_one_line(tmp_path, node, params,
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
 
 
+def test_planner_node_loads_its_model_before_its_topics_exist(monkeypatch):
+    """With `scenario` set, the planner is built before any publisher exists, so readiness by
+    topics (padai stack up) means a loaded policy."""
+    from padai_planner.planner_node import PlannerNode
+    seen = []
+    make = PlannerNode.make
+
+    def recording_make(node, name):
+        seen.append((name, node.get_publisher_names_and_types_by_node(node.get_name(),
+                                                                      node.get_namespace())))
+        return make(node, name)
+
+    monkeypatch.setattr(PlannerNode, 'make', recording_make)
+    with NodeStack('padai', nodes=('planner',), planner_params={'scenario': 'crossroad'}) as stack:
+        assert 'crossroad' in stack.nodes['planner'].planners
+    assert seen[0][0] == 'crossroad'
+    assert not [t for t, _ in seen[0][1] if t.startswith('/padai/')], seen[0][1]
+
+
 def test_planner_node_stops_the_ego_when_predictions_stop_coming():
     """padai with the prediction node: perception keeps coming but predictions never do; once
     the ego state is more than stale_after_s newer than the newest prediction (none: 0), the
