@@ -93,8 +93,15 @@ class StepInputs:
     once all are in, once per step. A message of a step older than the newest one acted on is
     dropped (late), unless its stamp is 0: the sim started a new episode, and everything held
     is forgotten; until that episode's first step is complete, messages of later stamps are
-    dropped too (the end of the previous episode, still in flight, must not mix with the new
-    one's steps of the same stamp). At most `keep` incomplete steps are held.
+    not taken as steps of it (the end of the previous episode, still in flight, must not mix
+    with the new one's steps of the same stamp).
+
+    An episode need not start at stamp 0 here: a node that missed one of the stamp-0 messages
+    (a depth-1 queue overwrote it) must not wait for the rest of the episode. Messages that
+    are late, or of a later stamp while a new episode starts, are kept aside, and as soon as
+    one stamp of them is complete, it is taken as the new episode's current step (and
+    everything older is forgotten). At most `keep` incomplete steps are held, and `keep`
+    stamps aside (the oldest kept aside go first).
     """
 
     def __init__(self, names: tuple[str, ...], keep: int = 20):
@@ -103,15 +110,18 @@ class StepInputs:
         self.by_stamp: dict[int, dict[str, Any]] = {}
         self.done_ns = -1  # the newest step acted on
         self.starting = False  # a new episode began; its first step is not complete yet
+        self.aside: dict[int, dict[str, Any]] = {}  # late or unplaced messages, by stamp
 
     def put(self, name: str, stamp_ns: int, msg: Any) -> dict[str, Any] | None:
         if stamp_ns <= self.done_ns:
+            if stamp_ns == self.done_ns and stamp_ns != 0:
+                return None  # this step again
             if stamp_ns != 0 or self.done_ns == 0:
-                return None  # late, or this step again
+                return self._aside(name, stamp_ns, msg)  # late, or a new episode past 0
             self.clear()  # a new episode
             self.starting = True
         elif self.starting and stamp_ns != 0:
-            return None  # the previous episode's end
+            return self._aside(name, stamp_ns, msg)  # the previous episode's end, or the new
         got = self.by_stamp.setdefault(stamp_ns, {})
         got[name] = msg
         while len(self.by_stamp) > self.keep:
@@ -121,15 +131,31 @@ class StepInputs:
             return got
         return None
 
+    def _aside(self, name: str, stamp_ns: int, msg: Any) -> dict[str, Any] | None:
+        """Keep a message that fits no step of the current episode; a stamp of them complete
+        is a new episode's step (returned)."""
+        got = self.aside.setdefault(stamp_ns, {})
+        got[name] = msg
+        if all(n in got for n in self.names):
+            self.clear()  # a new episode, seen from one of its later steps
+            self.mark_done(stamp_ns)
+            return got
+        while len(self.aside) > self.keep:
+            del self.aside[next(iter(self.aside))]  # the first kept aside
+        return None
+
     def mark_done(self, stamp_ns: int) -> None:
-        """The step at `stamp_ns` was acted on: forget it and every older one."""
+        """The step at `stamp_ns` was acted on: forget it, every older one and what was kept
+        aside."""
         self.done_ns = stamp_ns
         self.starting = False
+        self.aside.clear()
         for s in [s for s in self.by_stamp if s <= stamp_ns]:
             del self.by_stamp[s]
 
     def clear(self) -> None:
         self.by_stamp.clear()
+        self.aside.clear()
         self.done_ns = -1
         self.starting = False
 
