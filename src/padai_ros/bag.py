@@ -170,6 +170,7 @@ class Recorder:
         self.topics = {}  # topic -> type, of the topics subscribed so far
         self._skipped = set()
         self._subscriptions = {}  # topic -> its subscription
+        self._callbacks = {}  # topic -> (message class, store callback)
         self.received = {}  # topic -> messages stored
         self._status = node.create_publisher(DiagnosticStatus, topics.RECORD_STATUS, qos.LATCHED)
         self._published = None  # the values of the last status published
@@ -210,7 +211,10 @@ class Recorder:
         graph = dict(self._node.get_topic_names_and_types())
         own = self._node.resolve_topic_name(topics.RECORD_STATUS)
         for topic in self._wanted or sorted(graph):
-            if topic in self.topics or topic in self._skipped or topic == own:
+            if topic in self.topics:
+                self._latch(topic)
+                continue
+            if topic in self._skipped or topic == own:
                 continue
             msgtype = self._types.get(topic) or next(iter(graph.get(topic, ())), '')
             if msgtype:
@@ -235,10 +239,31 @@ class Recorder:
             self.writer.write(connection, clock.now().nanoseconds, data)
             self.received[topic] += 1
 
+        self._callbacks[topic] = (msg_class, store)
         self._subscriptions[topic] = self._node.create_subscription(
             msg_class, topic, store, subscription_qos(offered), raw=True)
         self.topics[topic] = msgtype
         self._node.get_logger().info(f'recording {topic} ({msgtype})')
+
+    def _latch(self, topic: str) -> None:
+        """A topic subscribed before its publishers appeared (volatile, as `types` makes it)
+        whose publishers turn out all to be transient local (the map, the buildings), and that
+        brought nothing yet, is subscribed again transient local: the recorder then gets what
+        they published before it matched them."""
+        subscription = self._subscriptions.get(topic)
+        if subscription is None or self.received.get(topic) or (
+                subscription.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL):
+            return
+        offered = [p.qos_profile for p in self._node.get_publishers_info_by_topic(topic)]
+        profile = subscription_qos(offered)
+        if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+            return
+        msg_class, store = self._callbacks[topic]
+        self._node.destroy_subscription(subscription)
+        self._subscriptions[topic] = self._node.create_subscription(
+            msg_class, topic, store, profile, raw=True)
+        self._node.get_logger().info(f'{topic}: subscribed again, transient local, for the '
+                                     'messages its latched publishers sent before')
 
 
 class Replayer:

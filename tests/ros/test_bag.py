@@ -152,6 +152,45 @@ def test_record_opens_with_rosbags_and_mcap(ros, executor, tmp_path):
     assert speeds == [0.5, 10.5, 20.5, 30.5, 40.5]
 
 
+LATCHER = """
+import sys, time
+import rclpy
+from padai_msgs.msg import EgoState
+from padai_ros import qos
+rclpy.init()
+node = rclpy.create_node('bag_test_latcher')
+pub = node.create_publisher(EgoState, '/test_bag/latched/ego', qos.LATCHED)
+pub.publish(EgoState(speed_mps=3.25))  # at once: before any subscriber can have matched
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+"""
+
+
+def test_a_latched_topic_published_before_the_recorder_matched_is_recorded(ros, executor,
+                                                                          tmp_path):
+    """With `types` given, the recorder subscribes before any publisher exists (volatile); a
+    latched publisher in another process that publishes at once (the sim's map) comes later.
+    Once the recorder sees that it is transient local and nothing came, it subscribes again
+    transient local and gets that message."""
+    import subprocess
+    import sys
+    recorder_node = make_node(ros, executor, 'bag_test_late_recorder')
+    params = ros.bag.RecordParams(topics=('/test_bag/latched/ego',), types=(EGO_TYPE,),
+                                  output=str(tmp_path / 'bag'), flush_period_s=0.2)
+    recorder = ros.bag.Recorder(recorder_node, params, ros.typestore)
+    latcher = subprocess.Popen([sys.executable, '-c', LATCHER, '20'])
+    try:
+        spin_until(executor, lambda: recorder.writer.message_count == 1, 15.0,
+                   'the latched message')
+    finally:
+        latcher.kill()
+        latcher.wait()
+        recorder.close()
+    (message,) = list(ros.bag_io.read_messages(tmp_path / 'bag'))
+    assert ros.typestore.deserialize_cdr(message.data, EGO_TYPE).speed_mps == 3.25
+
+
 def test_replay_keeps_order_timing_scaled_by_rate_and_clock(ros, executor, tmp_path):
     """Six messages 0.2 s apart at rate 2 arrive in order about 0.1 s apart; /clock too."""
     stamps = [1_000_000_000 + i * 200_000_000 for i in range(6)]
