@@ -57,7 +57,10 @@ nodes:
     enabled_if: record
     parameters:
       output: ${record}
-      use_sim_time: true
+      # Bag time is wall time: sim time starts again at 0 every episode, which would mix the
+      # episodes of a run in the bag's time order (and break reading a killed bag, which needs
+      # messages in order). Each message keeps its step's sim time in its header.
+      use_sim_time: false
       # Subscribed at start (with their types), so nothing is missed while topics are
       # discovered.
       topics: [/clock, /padai/map, /padai/occluders/static, /padai/occluders/dynamic,

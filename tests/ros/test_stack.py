@@ -506,7 +506,7 @@ def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
     Pad-AI planner), while the viz node writes an .rrd and the record node a bag."""
     from padai.tools.rerun_log import read_rrd
     from padai_ros import topics
-    from padai_ros.bag_io import read_messages
+    from padai_ros.bag_io import build_typestore, read_messages
 
     out, rrd, bag = tmp_path / 'stack.json', tmp_path / 'run.rrd', tmp_path / 'bag'
     args = ['--scenario', 't_intersection', '--planner', 'padai', '--seed', 1001,
@@ -525,9 +525,15 @@ def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
     assert ros['plan_time_ms']['calls'] == ref['plan_time_ms']['calls']
     entities = read_rrd(rrd)
     assert {'/world/ego', '/world/agents/hidden', '/world/plan/chosen'} <= set(entities)
-    counts = {}
-    for m in read_messages(bag):
+    counts, seeds = {}, []
+    typestore = build_typestore()
+    for m in read_messages(bag):  # in the bag's time order
         counts[m.topic] = counts.get(m.topic, 0) + 1
+        if m.topic == topics.EPISODE_STATUS:
+            seeds.append(typestore.deserialize_cdr(m.data, m.msgtype).seed)
     steps = sum(run['steps'] + 1 for run in ros['runs'])
     assert counts[topics.EPISODE_STATUS] == steps
     assert counts[topics.DECISION] == steps - 2  # none for the terminal steps
+    # The episodes one after the other in the bag, not mixed by sim time restarting at 0.
+    first = ros['runs'][0]['steps'] + 1
+    assert seeds == [1001] * first + [1002] * (steps - first)
