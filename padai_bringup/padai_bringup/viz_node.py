@@ -13,6 +13,10 @@ same stamp are in: an agent is observed when it is in the observed agents with
 observed agents of their stamp too (for the footprint sizes). A malformed message is dropped
 with a warning naming the topic and the field (`padai_ros.node.guarded`).
 
+Episodes one after the other: sim time starts again at 0 every episode, so on the `sim_time`
+timeline each episode is placed `EPISODE_GAP_S` after the end of the one before (`RunTime`);
+the episode's own sim time is that minus the offset, and its status line names it.
+
 A spawned viewer is watched (every `VIEWER_CHECK_PERIOD_S`): if it exits while the node runs
 (no display, closed window), the node logs why and exits with status 1, one line on stderr,
 so that `padai stack up` reports it (and restarts the node if its entry says so).
@@ -28,6 +32,34 @@ from padai_ros import convert, qos, topics
 from padai_ros.node import declare_parameters, guarded, spin_node, StepInputs
 
 VIEWER_CHECK_PERIOD_S = 1.0  # how often a spawned viewer is checked [s of wall time]
+EPISODE_GAP_S = 1.0  # timeline gap between two episodes [s]
+
+
+class RunTime:
+    """The sim times of a run's episodes on one increasing timeline.
+
+    A stamp more than `NEW_EPISODE_S` earlier than the newest one is a new episode's: it starts
+    `EPISODE_GAP_S` after the previous episode's newest stamp. A stamp more than `LATE_S`
+    later than the newest one is the previous episode's, still in flight after the new one
+    began: None (not drawn). Steps are 0.1 s apart and topics keep their order, so neither
+    happens within an episode.
+    """
+
+    NEW_EPISODE_S = 0.5
+    LATE_S = 5.0
+
+    def __init__(self):
+        self.offset_s, self.newest_s = 0.0, None
+
+    def __call__(self, t_s: float) -> float | None:
+        if self.newest_s is not None:
+            if t_s < self.newest_s - self.NEW_EPISODE_S:
+                self.offset_s += self.newest_s + EPISODE_GAP_S
+                self.newest_s = t_s
+            elif t_s > self.newest_s + self.LATE_S:
+                return None
+        self.newest_s = t_s if self.newest_s is None else max(self.newest_s, t_s)
+        return self.offset_s + t_s
 
 
 class VizNode(Node):
@@ -42,6 +74,7 @@ class VizNode(Node):
         self.perceived = StepInputs(('observed', 'predictions'))
         self.ego_size_m = None
         self.outcome = pm.EpisodeStatus.RUNNING
+        self.run_time = RunTime()
         subs = ((pm.LaneMap, topics.MAP, qos.LATCHED, self.on_map),
                 (pm.OccluderArray, topics.STATIC_OCCLUDERS, qos.LATCHED, self.on_buildings),
                 (pm.OccluderArray, topics.DYNAMIC_OCCLUDERS, qos.OBSERVER, self.on_footprints),
@@ -70,8 +103,13 @@ class VizNode(Node):
             self.viewer = None
             raise SystemExit(why)
 
-    def at(self, stamp) -> None:
-        rl.set_time(self.rec, convert.seconds(stamp))
+    def at(self, stamp) -> bool:
+        """Put what follows at this stamp's place on the run's timeline; False for a message
+        of the previous episode that came after the next began (not to be drawn)."""
+        t = self.run_time(convert.seconds(stamp))
+        if t is not None:
+            rl.set_time(self.rec, t)
+        return t is not None
 
     def on_map(self, msg: pm.LaneMap) -> None:
         centerlines = convert.lane_map_from_msg(msg)
@@ -88,18 +126,19 @@ class VizNode(Node):
 
     def on_ego(self, msg: pm.EgoState) -> None:
         ego = convert.ego_state_from_msg(msg)
-        self.at(msg.header.stamp)
+        if not self.at(msg.header.stamp):
+            return
         rl.log_ego(self.rec, ego, msg.length_m, msg.width_m)
 
     def on_visible_region(self, msg: pm.VisibleRegion) -> None:
         origin, _, polygon = convert.visible_region_from_msg(msg)
-        self.at(msg.header.stamp)
+        if not self.at(msg.header.stamp):
+            return
         rl.log_visible_region(self.rec, polygon, origin)
 
     def _step(self, inputs: StepInputs, name: str, msg, then) -> None:
         got = inputs.put(name, convert.nanoseconds(msg.header.stamp), msg)
-        if got is not None:
-            self.at(msg.header.stamp)
+        if got is not None and self.at(msg.header.stamp):
             then(got)
 
     def on_agents(self, msg: pm.AgentArray) -> None:
@@ -131,14 +170,16 @@ class VizNode(Node):
 
     def on_trajectory(self, msg: pm.Trajectory) -> None:
         traj = convert.trajectory_from_msg(msg)
-        self.at(msg.header.stamp)
+        if not self.at(msg.header.stamp):
+            return
         rl.log_plan(self.rec, traj)
 
     def on_decision(self, msg: pm.Decision) -> None:
         if msg.rss_verdict not in (pm.Decision.NOT_CHECKED, pm.Decision.SAFE,
                                    pm.Decision.UNSAFE):
             raise convert.BadMessage(f'rss_verdict: expected 0, 1 or 2, got {msg.rss_verdict}')
-        self.at(msg.header.stamp)
+        if not self.at(msg.header.stamp):
+            return
         safe = None if msg.rss_verdict == pm.Decision.NOT_CHECKED else (
             msg.rss_verdict == pm.Decision.SAFE)
         detail = f'{msg.planner}, {msg.num_candidates} candidates' + (
@@ -150,7 +191,8 @@ class VizNode(Node):
         if msg.outcome == self.outcome:
             return
         self.outcome = msg.outcome
-        self.at(msg.header.stamp)
+        if not self.at(msg.header.stamp):
+            return
         outcome = convert.OUTCOMES[msg.outcome].name if msg.outcome in convert.OUTCOMES else (
             str(msg.outcome))
         rl.log_text(self.rec, 'decision/episode',

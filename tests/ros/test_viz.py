@@ -136,3 +136,16 @@ def test_viz_node_exits_saying_so_when_its_viewer_dies(viz):
     node.viewer.wait()
     with pytest.raises(SystemExit, match='viewer exited with code 3'):
         node.check_viewer()
+
+
+def test_episodes_follow_each_other_on_the_timeline(ros_interfaces):
+    """Sim time starts again at 0 each episode; the viz node's timeline puts episode 2 one
+    second after episode 1's last step, and drops a late message of episode 1."""
+    from padai_bringup.viz_node import EPISODE_GAP_S, RunTime
+    run = RunTime()
+    first = [run(0.1 * k) for k in range(151)]  # 0 .. 15 s
+    assert first == [0.1 * k for k in range(151)]
+    assert run(0.0) == pytest.approx(15.0 + EPISODE_GAP_S)  # episode 2 starts
+    assert run(15.0) is None  # episode 1's tail, late
+    assert run(0.1) == pytest.approx(16.1) and run(2.0) == pytest.approx(18.0)
+    assert run(0.0) == pytest.approx(18.0 + EPISODE_GAP_S)  # episode 3: after 16 + 2 s
