@@ -65,8 +65,8 @@ class RunTime:
 class VizNode(Node):
     """Subscribes to the stack's topics and logs them to one Rerun recording."""
 
-    def __init__(self):
-        super().__init__('viz')
+    def __init__(self, **node_options):
+        super().__init__('viz', **node_options)
         self.params = declare_parameters(self, rl.RerunSink)
         self.rec, self.viewer = rl.open_recording(self.params, rl.blueprint())
         rl.log_series_styles(self.rec)
