@@ -20,9 +20,12 @@ lint: setup
 # The whole suite (what CI runs), after the lint. A private DDS domain per run and discovery on
 # localhost only, so parallel runs (and other ROS users of the network) never see each other's
 # topics.
+# Then each colcon package's own tests (padai_*/test/), as a ROS user runs them.
 test: lint
 	$(IN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
 	  scripts/with_ros_domain.sh python -m pytest tests $(PYTEST_ARGS)
+	$(IN_ENV) colcon test --return-code-on-test-failure --event-handlers console_cohesion- \
+	  && $(IN_ENV) colcon test-result --verbose
 
 # The core unit tier: no ROS, nothing marked slow; a couple of minutes.
 test-fast: setup

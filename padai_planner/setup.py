@@ -14,6 +14,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.param.yaml')),
     ],
     install_requires=['setuptools'],
+    extras_require={'test': ['pytest']},  # colcon test runs pytest on test/
     zip_safe=True,
     maintainer='Pad-AI maintainers',
     maintainer_email='maintainers@users.noreply.padai.example',
