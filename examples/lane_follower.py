@@ -35,6 +35,7 @@ class LaneFollower(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.route = None  # [(x, y)] along the ego route's centrelines [m]
         self.waiting = None  # an ego state that came before the map
+        self.episode = None  # (scenario, mode, seed) of the last status
         self.pub = self.create_publisher(Path, '/padai/ego/path_command', 10)
         self.create_subscription(LaneMap, '/padai/map', self.on_map, latched)
         self.create_subscription(EgoState, '/padai/ego/state', self.on_ego, latched)
@@ -48,7 +49,11 @@ class LaneFollower(Node):
             self.on_ego(self.waiting)
 
     def on_status(self, msg):
-        if msg.step == 0:  # the scenario name comes with every status
+        # The scenario name comes with every status. Say it at the first status of each
+        # episode seen, which need not be step 0's: a subscription may match after it.
+        episode = (msg.scenario, msg.mode, msg.seed)
+        if episode != self.episode:
+            self.episode = episode
             self.get_logger().info(f'episode {msg.scenario}/{msg.mode} seed {msg.seed}')
 
     def on_ego(self, msg):

@@ -438,7 +438,8 @@ def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
     node's name, no plan times (it sends no Decision), every tick answered."""
     lock = DomainLock.acquire()
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', RCUTILS_LOGGING_BUFFERED_STREAM='0',
+               PYTHONUNBUFFERED='1')  # its log lines in the file as they are written
     log = tmp_path / 'lane_follower.log'
     with open(log, 'w') as sink:
         outside = subprocess.Popen([sys.executable, str(REPO_ROOT / 'examples/lane_follower.py')],
