@@ -265,15 +265,22 @@ def test_planner_node_stops_the_ego_on_stale_inputs():
         assert stack.decisions[-1].trigger == 'stale inputs' and stack.decisions[-1].risky
 
 
+def started_with_a_plan_publisher(stack):
+    """A Trajectory publisher on the probe, matched to the sim; a t_intersection `none` seed-0
+    episode started; the list that collects the ego states (the first one in)."""
+    pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+    ego_states = []
+    stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
+                                    qos.OBSERVER)
+    stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
+    stack.reset('t_intersection', 'none', 0)
+    stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+    return pub, ego_states
+
+
 def test_sim_node_drops_a_bad_trajectory_and_follows_the_next():
     with NodeStack(nodes=('sim',)) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
-        ego_states = []
-        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.OBSERVER)
-        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
-        stack.reset('t_intersection', 'none', 0)
-        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        pub, ego_states = started_with_a_plan_publisher(stack)
         ego = convert.ego_state_from_msg(ego_states[-1])
         good = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
         bad = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
@@ -289,13 +296,7 @@ def test_sim_node_refuses_bad_resets_and_keeps_its_episode():
     an unknown scenario is answered with the reason; the running episode (and the simulator)
     are untouched and keep stepping."""
     with NodeStack(nodes=('sim',)) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
-        ego_states = []
-        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.OBSERVER)
-        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
-        stack.reset('t_intersection', 'none', 0)
-        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        pub, ego_states = started_with_a_plan_publisher(stack)
         answers = []
         for request in (ResetEpisode.Request(scenario='crossroad', mode='yielding', seed=1),
                         ResetEpisode.Request(scenario='/etc/hostname', mode='', seed=2 ** 64 - 1),
@@ -317,13 +318,7 @@ def test_sim_node_drops_a_huge_plan_unread_and_follows_the_next():
     """A 100,000-point plan (about 11 MB) for the waiting step is dropped before it is
     decoded; the good plan after it is followed at once."""
     with NodeStack(nodes=('sim',)) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
-        ego_states = []
-        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.OBSERVER)
-        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
-        stack.reset('t_intersection', 'none', 0)
-        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        pub, ego_states = started_with_a_plan_publisher(stack)
         ego = convert.ego_state_from_msg(ego_states[-1])
         huge = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0, horizon_s=10_000.0),
                                       ego.t_s)
@@ -342,13 +337,7 @@ def test_sim_node_refuses_a_plan_in_another_frame_and_says_so():
     """A plan for the waiting step in frame 'odom' answers the step, refused with the reason
     (lockstep), and the ego brakes."""
     with NodeStack(nodes=('sim',)) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
-        ego_states = []
-        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.OBSERVER)
-        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
-        stack.reset('t_intersection', 'none', 0)
-        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        pub, ego_states = started_with_a_plan_publisher(stack)
         ego = convert.ego_state_from_msg(ego_states[-1])
         pub.publish(convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s, 'odom'))
         stack.spin_until(lambda: len(stack.statuses) >= 2, 5.0, 'the next step')
@@ -361,13 +350,7 @@ def test_sim_node_in_real_time_does_not_follow_a_plan_stamped_ahead_or_stale():
     stale); a plan of step 0 is followed until it is older than stale_after_s, then refused as
     stale."""
     with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 20.0}) as stack:
-        pub = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
-        ego_states = []
-        stack.probe.create_subscription(pm.EgoState, topics.EGO_STATE, ego_states.append,
-                                        qos.OBSERVER)
-        stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'discovery')
-        stack.reset('t_intersection', 'none', 0)
-        stack.spin_until(lambda: bool(ego_states), 5.0, 'the first ego state')
+        pub, ego_states = started_with_a_plan_publisher(stack)
         ego = convert.ego_state_from_msg(ego_states[0])
         plan = convert.stop_trajectory(ego, 1.0, horizon_s=200.0)
         ahead = convert.trajectory_msg(plan, ego.t_s)

@@ -169,6 +169,22 @@ def stack_up(*args):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def stalled_run(tmp_path, node):
+    """`padai stack up` of the fake sim (which stalls after step 0) and `node` (a stack file
+    entry), once the graph is connected and the first episode has begun."""
+    marker = tmp_path / 'reset'
+    stack = write_stack(tmp_path, [
+        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
+         'parameters': {'stall': True, 'marker': str(marker)}}, node])
+    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    deadline = time.monotonic() + 60
+    while not marker.exists():  # the first episode is running, and stalls
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, 'the fake sim was never reset'
+        time.sleep(0.05)
+    return proc
+
+
 def descendants(pid):
     """Every process below `pid`, as psutil processes."""
     try:
@@ -257,19 +273,9 @@ def test_no_socket_of_a_run_is_bound_beyond_loopback(tmp_path):
     """The orchestrator and every node bind their DDS sockets to the loopback interface (or a
     multicast group joined there), none to 0.0.0.0 or an outside address."""
     from padai_ros.network import beyond_loopback
-    marker = tmp_path / 'reset'
-    stack = write_stack(tmp_path, [
-        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
-         'parameters': {'stall': True, 'marker': str(marker)}},
-        {'name': 'planner', 'executable': script(tmp_path, 'fake_planner', FAKE_PLANNER)},
-    ])
-    proc = stack_up('--stack', stack, '--scenario', 'overtake')
+    proc = stalled_run(tmp_path, {'name': 'planner', 'executable': script(
+        tmp_path, 'fake_planner', FAKE_PLANNER)})
     try:
-        deadline = time.monotonic() + 60
-        while not marker.exists():  # connected: the first episode is running, and stalls
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, 'the fake sim was never reset'
-            time.sleep(0.05)
         processes = [psutil.Process(proc.pid)] + descendants(proc.pid)
         sockets = [c for p in processes for c in p.net_connections(kind='inet')]
     finally:
@@ -281,18 +287,8 @@ def test_no_socket_of_a_run_is_bound_beyond_loopback(tmp_path):
 
 def test_nodes_die_with_a_killed_orchestrator(tmp_path):
     """SIGKILL of padai stack up (no chance to stop anything) still ends every node."""
-    marker = tmp_path / 'reset'
-    stack = write_stack(tmp_path, [
-        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
-         'parameters': {'stall': True, 'marker': str(marker)}},
-        {'name': 'planner', 'executable': script(tmp_path, 'fake_planner', FAKE_PLANNER)},
-    ])
-    proc = stack_up('--stack', stack, '--scenario', 'overtake')
-    deadline = time.monotonic() + 60
-    while not marker.exists():  # the first episode is running, and stalls
-        assert proc.poll() is None, proc.communicate()[1]
-        assert time.monotonic() < deadline, 'the fake sim was never reset'
-        time.sleep(0.05)
+    proc = stalled_run(tmp_path, {'name': 'planner', 'executable': script(
+        tmp_path, 'fake_planner', FAKE_PLANNER)})
     children = descendants(proc.pid)
     assert len(children) >= 2
     proc.kill()
@@ -353,18 +349,8 @@ def test_crash_is_reported_with_name_code_and_stderr_tail(tmp_path):
 
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT])
 def test_signal_stops_every_process_within_5_s(tmp_path, signum):
-    marker = tmp_path / 'reset'
-    stack = write_stack(tmp_path, [
-        {'name': 'sim', 'executable': script(tmp_path, 'fake_sim', FAKE_SIM),
-         'parameters': {'stall': True, 'marker': str(marker)}},
-        {'name': 'stubborn', 'executable': script(tmp_path, 'stubborn', STUBBORN)},
-    ])
-    proc = stack_up('--stack', stack, '--scenario', 'overtake')
-    deadline = time.monotonic() + 60
-    while not marker.exists():  # the first episode is running, and stalls
-        assert proc.poll() is None, proc.communicate()[1]
-        assert time.monotonic() < deadline, 'the fake sim was never reset'
-        time.sleep(0.05)
+    proc = stalled_run(tmp_path, {'name': 'stubborn', 'executable': script(
+        tmp_path, 'stubborn', STUBBORN)})
     children = descendants(proc.pid)
     assert len(children) >= 3  # sim, stubborn and its sleep
     t0 = time.monotonic()
