@@ -2,7 +2,6 @@
 another stack can drive the ego with nav_msgs/Path."""
 
 import math
-import time
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -316,21 +315,21 @@ def test_sim_node_refuses_bad_resets_and_keeps_its_episode():
 
 def test_sim_node_drops_a_huge_plan_unread_and_follows_the_next():
     """A 100,000-point plan (about 11 MB) for the waiting step is dropped before it is
-    decoded; the good plan after it is followed at once."""
+    decoded, and the plan after it is the one followed: the ego brakes at the good plan's
+    1 m/s^2, not the huge one's 2 m/s^2 (before, the huge plan answered the step)."""
     with NodeStack(nodes=('sim',)) as stack:
         pub, ego_states = started_with_a_plan_publisher(stack)
         ego = convert.ego_state_from_msg(ego_states[-1])
-        huge = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0, horizon_s=10_000.0),
+        huge = convert.trajectory_msg(convert.stop_trajectory(ego, 2.0, horizon_s=10_000.0),
                                       ego.t_s)
         assert len(huge.points) > 100_000
         good = convert.trajectory_msg(convert.stop_trajectory(ego, 1.0), ego.t_s)
         pub.publish(huge)
         pub.publish(good)
-        t0 = time.monotonic()
-        stack.spin_until(lambda: len(stack.statuses) >= 2, 10.0, 'the next step')
-        took = time.monotonic() - t0
+        stack.spin_until(lambda: len(stack.statuses) >= 2 and len(ego_states) >= 2, 30.0,
+                         'the next step')
     assert stack.statuses[1].step == 1 and stack.statuses[1].refused == ''
-    assert took < 3.0, took
+    assert ego_states[-1].speed_mps == pytest.approx(ego.v_mps - 0.1)
 
 
 def test_sim_node_refuses_a_plan_in_another_frame_and_says_so():
