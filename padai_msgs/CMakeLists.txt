@@ -24,6 +24,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PredictionArray.msg"
   "msg/Decision.msg"
   "msg/EpisodeStatus.msg"
+  "msg/GateVerdict.msg"
   "srv/ResetEpisode.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs
 )

@@ -18,13 +18,15 @@ setup(
     zip_safe=True,
     maintainer='Pad-AI maintainers',
     maintainer_email='maintainers@users.noreply.padai.example',
-    description='Pad-AI perception and planning nodes: visibility, prediction and the planner.',
+    description=('Pad-AI perception and planning nodes: visibility, prediction, the planner and '
+                 'the safety gate.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'visibility_node = padai_planner.visibility_node:main',
             'prediction_node = padai_planner.prediction_node:main',
             'planner_node = padai_planner.planner_node:main',
+            'gate_node = padai_planner.gate_node:main',
         ],
     },
 )

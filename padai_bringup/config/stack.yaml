@@ -1,7 +1,8 @@
 # The Pad-AI stack as `padai stack up` starts it (format: padai_ros/stack.py's docstring).
 # ${...} are the run's variables, from the command line: scenario, mode, seed, planner,
-# checkpoint, lockstep, rerun, rerun_path, record, external_planner, python. A parameter that is exactly an unset
-# variable (no --mode, no --checkpoint) is not passed, so the node's own default holds.
+# checkpoint, lockstep, rerun, rerun_path, record, external_planner, gate, gated_trajectory,
+# gate_closed_path, python. A parameter that is exactly an unset variable (no --mode, no
+# --checkpoint) is not passed, so the node's own default holds; nor is a remapping to one.
 
 orchestrator:
   ready_timeout_s: 60.0       # nodes started -> graph connected [s]
@@ -10,7 +11,8 @@ orchestrator:
   # subscribes to the status, ego state and decision topics itself). Not the predictions:
   # only planner:=padai subscribes to them. With --external-planner the planner node's outputs
   # are not waited for, but a publisher on /padai/planning/trajectory or
-  # /padai/ego/path_command is (padai_ros/stack.py: PLANNER_OUTPUTS, PLAN_TOPICS).
+  # /padai/ego/path_command is (padai_ros/stack.py: PLANNER_OUTPUTS, PLAN_TOPICS). With --gate
+  # /padai/gate/trajectory is waited for too (GATE_TOPICS).
   connected_topics:
     - /padai/episode/status
     - /padai/ego/state
@@ -28,6 +30,11 @@ nodes:
       mode: ${mode}
       seed: ${seed}
       lockstep: ${lockstep}
+    # With --gate the sim follows the gate's output only (the path command goes to a topic
+    # nobody publishes); without, these variables are unset and nothing is remapped.
+    remappings:
+      /padai/planning/trajectory: ${gated_trajectory}
+      /padai/ego/path_command: ${gate_closed_path}
   - name: visibility
     module: padai_planner.visibility_node
     parameters:
@@ -43,6 +50,12 @@ nodes:
       planner: ${planner}
       checkpoint: ${checkpoint}
       scenario: ${scenario}     # load the model before the first episode
+      use_sim_time: true
+  - name: gate
+    module: padai_planner.gate_node
+    enabled_if: gate          # the safety gate between the planner and the sim
+    parameters:
+      lockstep: ${lockstep}
       use_sim_time: true
   - name: viz
     module: padai_bringup.viz_node
@@ -67,9 +80,10 @@ nodes:
                /padai/agents, /padai/ego/state, /padai/episode/status,
                /padai/perception/visible_region, /padai/perception/observed_agents,
                /padai/perception/predictions, /padai/planning/trajectory, /padai/planning/path,
-               /padai/planning/decision]
+               /padai/planning/decision, /padai/gate/trajectory, /padai/gate/verdict]
       types: [rosgraph_msgs/msg/Clock, padai_msgs/msg/LaneMap, padai_msgs/msg/OccluderArray,
               padai_msgs/msg/OccluderArray, padai_msgs/msg/AgentArray, padai_msgs/msg/EgoState,
               padai_msgs/msg/EpisodeStatus, padai_msgs/msg/VisibleRegion,
               padai_msgs/msg/ObservedAgentArray, padai_msgs/msg/PredictionArray,
-              padai_msgs/msg/Trajectory, nav_msgs/msg/Path, padai_msgs/msg/Decision]
+              padai_msgs/msg/Trajectory, nav_msgs/msg/Path, padai_msgs/msg/Decision,
+              padai_msgs/msg/Trajectory, padai_msgs/msg/GateVerdict]

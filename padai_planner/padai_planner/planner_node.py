@@ -25,11 +25,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 
-from geometry_msgs.msg import Point
 from nav_msgs.msg import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from padai.decision.rss import rss_preset
 from padai.decision.safety import SafetyConfig
@@ -42,8 +41,8 @@ from padai.shipped import models_dir, shipped_policy
 from padai.types import EgoState, Observation
 from padai_msgs import msg as pm
 from padai_ros import qos, topics
-from padai_ros.convert import (ego_state_from_msg, observed_agents_from_msg, path_msg,
-                               predictions_from_msg, seconds, stamp, stop_trajectory,
+from padai_ros.convert import (ego_state_from_msg, line_strips, observed_agents_from_msg,
+                               path_msg, predictions_from_msg, seconds, stamp, stop_trajectory,
                                trajectory_msg, visible_region_from_msg)
 from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_node, StepInputs,
                             subscribe_steps)
@@ -220,20 +219,11 @@ class PlannerNode(Node):
 
 def markers(t: float, traj: Trajectory, polygon, frame_id: str) -> MarkerArray:
     """The trajectory (green) and the visible region (grey) as line strips for RViz."""
-    out = MarkerArray()
     strips = [('trajectory', list(zip(traj.x_m, traj.y_m)), (0.1, 0.8, 0.2))]
     if polygon is not None:
         strips.append(('visible_region', [*map(tuple, polygon), tuple(polygon[0])],
                        (0.6, 0.6, 0.6)))
-    for k, (ns, pts, (r, g, b)) in enumerate(strips):
-        m = Marker(ns=ns, id=k, type=Marker.LINE_STRIP, action=Marker.ADD)
-        m.header.stamp, m.header.frame_id = stamp(t), frame_id
-        m.pose.orientation.w = 1.0
-        m.scale.x = 0.2
-        m.color.r, m.color.g, m.color.b, m.color.a = r, g, b, 1.0
-        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in pts]
-        out.markers.append(m)
-    return out
+    return line_strips(t, strips, frame_id)
 
 
 def main(args: list[str] | None = None) -> int:

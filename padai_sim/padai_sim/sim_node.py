@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from nav_msgs.msg import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from padai.decision.trajectory import Trajectory
@@ -40,15 +39,13 @@ from padai.types import Outcome
 from padai_msgs import msg as pm
 from padai_msgs.srv import ResetEpisode
 from padai_ros import qos, topics
-from padai_ros.convert import (agents_msg, BadMessage, ego_state_msg, lane_map_msg, nanoseconds,
+from padai_ros.convert import (agents_msg, ego_state_msg, lane_map_msg, nanoseconds,
                                occluders_msg, OUTCOME_CODES, stamp, trajectory_from_msg,
                                trajectory_from_path)
-from padai_ros.node import declare_parameters, guarded, param, scenario_and_road, spin_node
+from padai_ros.node import (bounded, declare_parameters, guarded, param, scenario_and_road,
+                            spin_node)
 
 REFUSAL_LOG_PERIOD_S = 1.0  # a warning about refused steps at most this often [s of wall time]
-# The largest plan message taken [bytes]: 10,000 trajectory points (1,000 s at 0.1 s); a larger
-# one is dropped before it is decoded, so no single message can stall the sim.
-MAX_PLAN_BYTES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -218,17 +215,6 @@ class SimNode(Node):
             else:
                 traj, why = newest, refusal or why
         self.advance(traj, why)
-
-
-def bounded(kind, take):
-    """A raw-bytes callback: refuse a message over MAX_PLAN_BYTES (BadMessage) before decoding
-    it as `kind`, else hand the decoded message to `take`."""
-    def callback(data: bytes) -> None:
-        if len(data) > MAX_PLAN_BYTES:
-            raise BadMessage(f'{len(data)} bytes, more than the {MAX_PLAN_BYTES} a plan may '
-                             'carry')
-        take(deserialize_message(data, kind))
-    return callback
 
 
 def main(args: list[str] | None = None) -> int:

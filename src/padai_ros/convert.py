@@ -21,6 +21,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
+from visualization_msgs.msg import Marker, MarkerArray
 
 from padai.decision.trajectory import stopping_trajectory, Trajectory
 from padai.perception.sensor import WorldAgents
@@ -393,3 +394,18 @@ def stop_trajectory(ego: EgoState, decel_mps2: float, dt_s: float = 0.1,
         return ego.x_m + c * dist, ego.y_m + s * dist, np.full_like(tau, ego.yaw_rad)
 
     return stopping_trajectory(ego.t_s, ego.v_mps, decel_mps2, ahead, 0.0, horizon_s, dt_s)
+
+
+def line_strips(t_s: float, strips: Sequence[tuple[str, Sequence, tuple[float, float, float]]],
+                frame_id: str = 'map') -> MarkerArray:
+    """Line-strip markers for RViz, one per (namespace, points (x, y), colour (r, g, b))."""
+    out = MarkerArray()
+    for k, (ns, pts, (r, g, b)) in enumerate(strips):
+        m = Marker(ns=ns, id=k, type=Marker.LINE_STRIP, action=Marker.ADD)
+        m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.2
+        m.color.r, m.color.g, m.color.b, m.color.a = r, g, b, 1.0
+        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in pts]
+        out.markers.append(m)
+    return out

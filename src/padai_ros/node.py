@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 
 from padai.world.road import build_road, RoadMap
 from padai.world.scenario import load_scenario, Scenario
@@ -158,6 +159,23 @@ class StepInputs:
         self.aside.clear()
         self.done_ns = -1
         self.starting = False
+
+
+# The largest plan message taken [bytes]: 10,000 trajectory points (1,000 s at 0.1 s); a larger
+# one is dropped before it is decoded, so no single message can stall the node taking plans.
+MAX_PLAN_BYTES = 1_000_000
+
+
+def bounded(kind: type, take: Callable[[Any], None]) -> Callable[[bytes], None]:
+    """A raw-bytes callback (`create_subscription(..., raw=True)`): refuse a message over
+    MAX_PLAN_BYTES (BadMessage) before decoding it as `kind`, else hand the decoded message to
+    `take`."""
+    def callback(data: bytes) -> None:
+        if len(data) > MAX_PLAN_BYTES:
+            raise BadMessage(f'{len(data)} bytes, more than the {MAX_PLAN_BYTES} a plan may '
+                             'carry')
+        take(deserialize_message(data, kind))
+    return callback
 
 
 def subscribe_steps(node: Node, inputs: StepInputs,

@@ -17,6 +17,11 @@ from the statuses, its mean speed from the EgoState speeds, its plan times from 
 Decision.compute_time_s of the steps before the terminal one. The results are those of
 `padai eval` (`padai.evaluation.evaluate.assemble_results`, schema version 1, one worker).
 
+With `--gate` the gate node runs between the planner (the stack's, or an outside one) and the
+sim, which then follows `topics.GATED_TRAJECTORY` only; the orchestrator waits for that topic
+too, counts each episode's replaced steps from the `GateVerdict`s (the runs' `gate` entry, as
+`padai eval --gate` writes it) and times the ticks to the gate's output.
+
 Every node, and the orchestrator's own participant, talk over the loopback interface only
 (`padai_ros.network`) unless `--network`.
 
@@ -50,6 +55,8 @@ from padai_ros.supervise import DomainLock, Interrupted, NodeCrashed, SignalFlag
 # sim's inputs, one of which an outside planner must publish.
 PLANNER_OUTPUTS = (topics.TRAJECTORY, topics.PATH, topics.DECISION, topics.MARKERS)
 PLAN_TOPICS = (topics.TRAJECTORY, topics.EXTERNAL_PATH)
+# What the sim follows with the gate in front of the planner: waited for with --gate.
+GATE_TOPICS = (topics.GATED_TRAJECTORY,)
 RECORD_MODULE = 'padai_bringup.record_node'
 
 
@@ -77,12 +84,14 @@ class EpisodeRunner:
 
     def __init__(self, domain_id: int, settings: Settings, supervisor: Supervisor,
                  check_signals: Callable[[], None], external: bool = False,
-                 recording: bool = False):
+                 recording: bool = False, gate: bool = False):
         self.domain_id, self.settings, self.external = domain_id, settings, external
-        self.recording = recording
+        self.recording, self.gate = recording, gate
         self.supervisor, self.check_signals = supervisor, check_signals
         self.connected_topics = [t for t in settings.connected_topics
                                  if not (external and t in PLANNER_OUTPUTS)]
+        if gate:
+            self.connected_topics += [t for t in GATE_TOPICS if t not in self.connected_topics]
 
     def __enter__(self) -> 'EpisodeRunner':
         import rclpy
@@ -91,7 +100,7 @@ class EpisodeRunner:
 
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        from padai_msgs.msg import Decision, EgoState, EpisodeStatus
+        from padai_msgs.msg import Decision, EgoState, EpisodeStatus, GateVerdict
         from padai_msgs.srv import ResetEpisode
         from padai_ros import qos
         from padai_ros.latency import TickLatency
@@ -105,7 +114,7 @@ class EpisodeRunner:
         self.node = rclpy.create_node('padai_stack')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        self.statuses, self.egos, self.decisions = [], [], []
+        self.statuses, self.egos, self.decisions, self.verdicts = [], [], [], []
         self.received = {}  # topic -> messages received in the whole run
         # Compatible with the STEP publishers and an outside planner's volatile ones, with a
         # deep queue: no step is lost while the orchestrator is busy elsewhere.
@@ -115,12 +124,17 @@ class EpisodeRunner:
             for topic, kind, store in ((topics.EPISODE_STATUS, EpisodeStatus, self.statuses),
                                        (topics.EGO_STATE, EgoState, self.egos),
                                        (topics.DECISION, Decision, self.decisions))}
+        if self.gate:
+            self.node.create_subscription(GateVerdict, topics.GATE_VERDICT,
+                                          self._keeper(topics.GATE_VERDICT, self.verdicts),
+                                          qos.PROBE)
         self.recorder = None  # the recorder's last DiagnosticStatus
         if self.recording:
             self.node.create_subscription(DiagnosticStatus, topics.RECORD_STATUS,
                                           self._recorder_said, qos.LATCHED)
         self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
-        self.latency = TickLatency(self.node)
+        self.latency = TickLatency(self.node, trajectory_topic=(
+            topics.GATED_TRAJECTORY if self.gate else topics.TRAJECTORY))
         return self
 
     def _keeper(self, topic: str, store: list) -> Callable:
@@ -225,7 +239,7 @@ class EpisodeRunner:
                     trigger_timing: bool = False) -> tuple[dict, list[float]]:
         """One episode: its `runs` entry (as padai.evaluation.evaluate.run_one, with `untimed`
         for a scenario with `timing: trigger`) and its plan times [s]."""
-        for store in (self.statuses, self.egos, self.decisions):
+        for store in (self.statuses, self.egos, self.decisions, self.verdicts):
             store.clear()
         label = f'episode {index} ({mode}, seed {seed})'
         future = self.reset.call_async(self._request(scenario=scenario, mode=mode, seed=seed))
@@ -253,6 +267,8 @@ class EpisodeRunner:
         self._spin_until(lambda: any(_stamp_s(e.header) >= end_s - 1e-9 for e in self.egos) and (
             before_s is None or not self.decisions
             or any(_stamp_s(d.header) >= before_s - 1e-9 for d in self.decisions))
+            and (before_s is None or not self.gate
+                 or any(_stamp_s(v.header) >= before_s - 1e-9 for v in self.verdicts))
             and not (self.latency.ticks and self.latency.latencies_s),
             self.settings.tail_wait_s, None)
         speeds = {_stamp_s(e.header): e.speed_mps for e in self.egos
@@ -267,6 +283,12 @@ class EpisodeRunner:
                'refused_steps': len({s.step for s in ours() if s.refused})}
         if trigger_timing:
             run['untimed'] = bool(end.untimed)
+        if self.gate:
+            from padai.evaluation.evaluate import gate_counts
+
+            by_stamp = {_stamp_s(v.header): not v.passed for v in self.verdicts
+                        if _stamp_s(v.header) < end_s - 1e-9}
+            run['gate'] = gate_counts([by_stamp[t] for t in sorted(by_stamp)])
         plan_times = [d.compute_time_s for d in self.decisions
                       if _stamp_s(d.header) < end_s - 1e-9]
         return run, plan_times
@@ -282,7 +304,7 @@ def _results(scenario, args: argparse.Namespace, runs: list[dict], times: list[l
     from padai.evaluation.evaluate import assemble_results, EvalConfig
 
     config = EvalConfig(args.scenario, args.external_planner or args.planner, args.checkpoint,
-                        len(runs), args.seed)
+                        len(runs), args.seed, gate=bool(args.gate))
     results = assemble_results(scenario, config, runs, times, 1, wall_s)
     results['stepping'] = 'lockstep' if args.lockstep else 'realtime'
     return results
@@ -395,7 +417,8 @@ def up(args: argparse.Namespace) -> int:
                                  f'{err.strerror}') from None
         recording = any(n.command == ('-m', RECORD_MODULE) for n in nodes)
         with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check,
-                           args.external_planner is not None, recording) as runner:
+                           args.external_planner is not None, recording,
+                           bool(args.gate)) as runner:
             if args.external_planner is not None:
                 _say(f'waiting for the outside planner {args.external_planner!r}: a publisher '
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')

@@ -12,7 +12,7 @@ The stack description (YAML; the shipped one is `padai_bringup/config/stack.yaml
         # executable: [${python}, path/to/script.py]   (a command, as a list or a string)
         parameters: {scenario: ${scenario}, lockstep: ${lockstep}}
         params_files: [sim.param.yaml]      # passed first; relative to the stack file
-        remappings: {/padai/planning/trajectory: /other/trajectory}
+        remappings: {/padai/planning/trajectory: /other/trajectory}   # or to a ${variable}
         restart: never            # or on-failure: start it again when it exits (max_restarts)
         max_restarts: 3
         enabled_if: record        # run only when this variable is set
@@ -20,7 +20,9 @@ The stack description (YAML; the shipped one is `padai_bringup/config/stack.yaml
 
 `${name}` takes a variable of the run (`VARIABLES`, from the command line). A parameter that is
 exactly one variable keeps its type and is left out (the node's default holds) when the
-variable is not set; inside a longer string an unset variable reads as ''. Each node gets its
+variable is not set; inside a longer string an unset variable reads as ''. A remapping to
+exactly one variable is left out when the variable is not set (`gated_trajectory` and
+`gate_closed_path` are the gate's topics with --gate, unset without). Each node gets its
 parameters in a params file of its own (`/**: ros__parameters:`), so types survive exactly.
 
 ROS-free: reading and checking a stack file needs neither rclpy nor the generated messages.
@@ -40,12 +42,14 @@ from typing import Any
 import yaml
 
 from padai.config import load_yaml, Reader
+from padai_ros import topics
 from padai_ros.supervise import ProcessSpec
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_STACK = REPO_ROOT / 'padai_bringup' / 'config' / 'stack.yaml'
 VARIABLES = ('scenario', 'mode', 'seed', 'planner', 'checkpoint', 'lockstep', 'rerun',
-             'rerun_path', 'record', 'external_planner', 'python')
+             'rerun_path', 'record', 'external_planner', 'gate', 'gated_trajectory',
+             'gate_closed_path', 'python')
 RESTART = ('never', 'on-failure')
 _NODE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 _WHOLE_VARIABLE = re.compile(r'\$\{(\w+)\}$')
@@ -138,6 +142,7 @@ def _node(r: Reader, stack_dir: Path) -> NodeSpec:
     for key, value in remap.data.items():
         if not isinstance(key, str) or not isinstance(value, str):
             remap.fail(remap.key(str(key)), 'a name to remap to', value)
+        _check_variables(remap, remap.key(key), value)
     restart = r.string('restart', 'never', choices=RESTART)
     max_restarts = r.number('max_restarts', 3, lo=0, hi=100)
     if max_restarts != int(max_restarts):
@@ -216,7 +221,9 @@ def process_spec(node: NodeSpec, variables: dict[str, Any], run_dir: Path) -> Pr
         path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
         argv += ['--params-file', str(path)]
     for src, dst in node.remappings:
-        argv += ['-r', f'{src}:={dst}']
+        target = _resolve(dst, variables)
+        if target not in (None, ''):
+            argv += ['-r', f'{src}:={target}']
     return ProcessSpec(node.name, tuple(argv), node.restart == 'on-failure', node.max_restarts)
 
 
@@ -228,4 +235,7 @@ def variables_of(args: argparse.Namespace) -> dict[str, Any]:
             'rerun': rerun[0], 'rerun_path': rerun[1] if len(rerun) > 1 else None,
             'record': None if args.record is None else str(args.record),
             'external_planner': args.external_planner,
+            'gate': True if args.gate else None,
+            'gated_trajectory': topics.GATED_TRAJECTORY if args.gate else None,
+            'gate_closed_path': topics.GATE_CLOSED_PATH if args.gate else None,
             'python': sys.executable}

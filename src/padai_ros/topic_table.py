@@ -3,8 +3,8 @@ ROS graph of the real nodes, as the Markdown page `docs/topics.md`:
 
     python -m padai_ros.topic_table > docs/topics.md
 
-The nodes (sim, visibility, prediction, planner with its defaults, viz saving to a temporary
-file) are made in one process with their default parameters, and what each one offers is read
+The nodes (sim, visibility, prediction, planner and gate with their defaults, viz saving to a
+temporary file) are made in one process with their default parameters, and what each one offers is read
 back from the graph: names, types and the QoS policies that decide matching (reliability and
 durability; the history depth is not in the graph). So the page cannot drift from the code; a
 test regenerates it and compares. The record and replay nodes are left out: their topics are
@@ -22,6 +22,7 @@ NODES = (('padai_sim.sim_node', 'SimNode', 'padai_sim'),
          ('padai_planner.visibility_node', 'VisibilityNode', 'padai_planner'),
          ('padai_planner.prediction_node', 'PredictionNode', 'padai_planner'),
          ('padai_planner.planner_node', 'PlannerNode', 'padai_planner'),
+         ('padai_planner.gate_node', 'GateNode', 'padai_planner'),
          ('padai_bringup.viz_node', 'VizNode', 'padai_bringup'))
 # Endpoints every rclpy node has, not part of the stack's interface.
 _INFRASTRUCTURE = ('/rosout', '/parameter_events')
@@ -105,7 +106,10 @@ def markdown(table: list[dict]) -> str:
              'planner is shown with',
              'its defaults (`planner:=padai`, `predictions:=topic`); other planners do not '
              'subscribe to the',
-             'predictions. The record and replay nodes are in [bags.md](bags.md).', '']
+             'predictions. The gate (`padai stack up --gate`) takes what the planner publishes; '
+             'the sim then',
+             'follows `/padai/gate/trajectory` instead (remapped). The record and replay nodes '
+             'are in [bags.md](bags.md).', '']
     for entry in table:
         lines.append(f'## `{entry["node"]}` ({entry["package"]})\n')
         lines.append('| direction | topic | type | QoS |')

@@ -29,5 +29,12 @@ DECISION = '/padai/planning/decision'  # padai_msgs/Decision
 MARKERS = '/padai/planning/markers'  # visualization_msgs/MarkerArray, for RViz users
 EXTERNAL_PATH = '/padai/ego/path_command'  # nav_msgs/Path from another stack: the sim follows it
 
+# Safety gate (gate node, `padai stack up --gate`): between any planner and the sim
+GATED_TRAJECTORY = '/padai/gate/trajectory'  # padai_msgs/Trajectory: the sim's input when gated
+GATE_VERDICT = '/padai/gate/verdict'  # padai_msgs/GateVerdict, one per step
+GATE_MARKERS = '/padai/gate/markers'  # visualization_msgs/MarkerArray: gated plan, replacement
+GATE_CLOSED_PATH = '/padai/gate/closed_path'  # nothing publishes it: the sim's path input when
+# gated, so that no plan reaches the ego around the gate
+
 # Tools (bringup nodes)
 RECORD_STATUS = '/padai/record/status'  # diagnostic_msgs/DiagnosticStatus: matched, stored

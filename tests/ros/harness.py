@@ -27,13 +27,16 @@ def params(**values) -> list[Parameter]:
 
 
 class NodeStack:
-    """sim, visibility, prediction and planner nodes (any subset) plus a probe that records the
-    episode status and decision streams."""
+    """sim, visibility, prediction, planner and gate nodes (any subset) plus a probe that
+    records the episode status, decision and gate verdict streams. With the gate, the sim
+    follows the gate's output only (remapped as `padai stack up --gate` does)."""
 
     ALL = ('sim', 'visibility', 'prediction', 'planner')
 
     def __init__(self, planner: str = 'constant_speed', sim: dict | None = None,
-                 planner_params: dict | None = None, nodes: tuple[str, ...] = ALL):
+                 planner_params: dict | None = None, nodes: tuple[str, ...] = ALL,
+                 gate: dict | None = None):
+        from padai_planner.gate_node import GateNode
         from padai_planner.planner_node import PlannerNode
         from padai_planner.prediction_node import PredictionNode
         from padai_planner.visibility_node import VisibilityNode
@@ -42,8 +45,13 @@ class NodeStack:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
-        make = {'sim': lambda: SimNode(context=self.context,
+        gated = 'gate' in nodes
+        remap = ['--ros-args', '-r', f'{topics.TRAJECTORY}:={topics.GATED_TRAJECTORY}',
+                 '-r', f'{topics.EXTERNAL_PATH}:={topics.GATE_CLOSED_PATH}'] if gated else []
+        make = {'sim': lambda: SimNode(context=self.context, cli_args=remap,
                                        parameter_overrides=params(**(sim or {}))),
+                'gate': lambda: GateNode(context=self.context,
+                                         parameter_overrides=params(**(gate or {}))),
                 'visibility': lambda: VisibilityNode(context=self.context),
                 'prediction': lambda: PredictionNode(context=self.context),
                 'planner': lambda: PlannerNode(context=self.context, parameter_overrides=params(
@@ -53,6 +61,9 @@ class NodeStack:
         self.statuses: list = []
         self.decisions: list = []
         self.trajectories: list = []
+        self.verdicts: list = []
+        self.probe.create_subscription(pm.GateVerdict, topics.GATE_VERDICT, self.verdicts.append,
+                                       qos.OBSERVER)
         self.probe.create_subscription(pm.EpisodeStatus, topics.EPISODE_STATUS,
                                        self.statuses.append, qos.OBSERVER)
         self.probe.create_subscription(pm.Decision, topics.DECISION, self.decisions.append,
@@ -95,6 +106,7 @@ class NodeStack:
         self.statuses.clear()
         self.decisions.clear()
         self.trajectories.clear()
+        self.verdicts.clear()
         future = self.reset_client.call_async(
             ResetEpisode.Request(scenario=scenario, mode=mode, seed=seed))
         self.spin_until(future.done, 10.0, 'reset response')

@@ -22,6 +22,7 @@ PARAMS = {
     'padai_planner/config/prediction_node.param.yaml':
         'padai_planner.prediction_node:PredictionParams',
     'padai_planner/config/planner_node.param.yaml': 'padai_planner.planner_node:PlannerParams',
+    'padai_planner/config/gate_node.param.yaml': 'padai_planner.gate_node:GateParams',
     'padai_bringup/config/viz_node.param.yaml': 'padai.tools.rerun_log:RerunSink',
     'padai_bringup/config/record_node.param.yaml': 'padai_ros.bag:RecordParams',
     'padai_bringup/config/replay_node.param.yaml': 'padai_ros.bag:ReplayParams',

@@ -416,12 +416,27 @@ def test_shipped_stack_file(tmp_path):
     assert args.external_planner == 'external'
     assert [n.name for n in stack.nodes if enabled(n, variables_of(args))] == [
         'sim', 'visibility', 'prediction']
+    assert '-r' not in specs['sim'].argv[6:]  # without the gate the sim's inputs stay
+    # The gate in front of the stack's planner or an outside one; the sim follows it only.
+    for extra in ([], ['--external-planner']):
+        args = build_parser().parse_args(['stack', 'up', '--gate', *extra])
+        variables = variables_of(args)
+        names = [n.name for n in stack.nodes if enabled(n, variables)]
+        assert names == ['sim', 'visibility', 'prediction', *([] if extra else ['planner']),
+                         'gate']
+        sim = process_spec(next(n for n in stack.nodes if n.name == 'sim'), variables, tmp_path)
+        remaps = [sim.argv[k + 1] for k in range(6, len(sim.argv)) if sim.argv[k] == '-r']
+        assert remaps == ['/padai/planning/trajectory:=/padai/gate/trajectory',
+                          '/padai/ego/path_command:=/padai/gate/closed_path']
 
 
-def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
+@pytest.mark.parametrize('gate', [False, True])
+def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path, gate):
     """examples/lane_follower.py, a plain rclpy node started on its own, drives a crossroad
     episode that `padai stack up --external-planner` scores: padai eval's schema, the outside
-    node's name, no plan times (it sends no Decision), every tick answered."""
+    node's name, no plan times (it sends no Decision), every tick answered; the same behind the
+    safety gate (`--gate`: the sim follows the gate, which passes the lane follower's plans on
+    while nothing is in the way)."""
     lock = DomainLock.acquire()
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', RCUTILS_LOGGING_BUFFERED_STREAM='0',
@@ -434,7 +449,7 @@ def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
     try:
         proc = stack_up('--external-planner', 'lane_follower', '--scenario', 'crossroad',
                         '--mode', 'none', '--episodes', 1, '--seed', 3, '--domain-id',
-                        lock.domain_id, '--json', out)
+                        lock.domain_id, '--json', out, *(['--gate'] if gate else []))
         try:
             stdout, stderr = proc.communicate(timeout=120)
         finally:
@@ -448,10 +463,13 @@ def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
     assert proc.returncode == 0, stderr
     assert 'incompatible' not in stderr.lower(), stderr  # the probe matches volatile plans
     res = load_results(out)
-    ref = evaluate(EvalConfig('crossroad', 'constant_speed', episodes=1))
+    ref = evaluate(EvalConfig('crossroad', 'constant_speed', episodes=1, gate=gate))
     assert set(res) == set(ref) | {'stepping', 'tick_latency_ms'}
     assert set(res['runs'][0]) == set(ref['runs'][0])
     assert res['planner'] == 'lane_follower' and res['checkpoint'] is None
+    assert res['gate'] is gate
+    if gate:
+        assert res['runs'][0]['gate'] == {'replaced_steps': 0, 'replacements': 0}
     (run,) = res['runs']
     assert (run['mode'], run['seed'], run['outcome']) == ('none', 3, 'success'), run
     assert run['refused_steps'] == 0
@@ -462,8 +480,39 @@ def test_an_outside_planner_is_scored_as_padai_eval_scores(tmp_path):
                                    'calls': 0}
     latency = res['tick_latency_ms']
     assert latency['answered'] == run['steps'] and latency['unanswered'] == 0, latency
-    assert 'crossroad / lane_follower: 1 episodes' in stdout
+    assert f'crossroad / lane_follower{" (gated)" if gate else ""}: 1 episodes' in stdout
     assert 'episode crossroad/none seed 3' in log.read_text()  # the status names the scenario
+
+
+def test_the_gated_stack_matches_the_gated_in_process_evaluation(tmp_path):
+    """`padai stack up --gate` (the gate node between the planner node and the sim, lockstep)
+    drives the episodes `padai eval --gate` drives, with the same replaced steps, and the bag
+    holds the gate's verdicts."""
+    from padai_ros import topics
+    from padai_ros.bag_io import read_messages
+
+    out, bag = tmp_path / 'gated.json', tmp_path / 'bag'
+    proc = stack_up('--scenario', 't_intersection', '--planner', 'constant_speed', '--gate',
+                    '--mode', 'early', '--episodes', 2, '--seed', 2001, '--json', out,
+                    '--record', bag)
+    _, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stderr
+    ros = load_results(out)
+    from padai.evaluation.evaluate import build_planner, run_one
+    from padai.sim.simulator import Simulator
+    from padai.world.scenario import load_scenario
+
+    sim = Simulator(load_scenario('t_intersection'))
+    planner = build_planner('constant_speed', gate=True)
+    assert ros['gate'] is True
+    for run in ros['runs']:
+        want, _ = run_one(sim, planner, run['index'], 'early', run['seed'])
+        assert run['mean_speed_mps'] == pytest.approx(want['mean_speed_mps'], abs=1e-12)
+        assert {k: v for k, v in run.items() if k != 'mean_speed_mps'} == {
+            k: v for k, v in want.items() if k != 'mean_speed_mps'}
+    assert any(run['gate']['replaced_steps'] for run in ros['runs'])
+    verdicts = sum(m.topic == topics.GATE_VERDICT for m in read_messages(bag))
+    assert verdicts == sum(run['steps'] for run in ros['runs'])
 
 
 def test_domain_ids_are_locked_as_the_script_locks_them(tmp_path):

@@ -121,17 +121,18 @@ class SafetyMechanism:
         zone_s = _crossing_zone(path, ego_now.d_m, pred, self.config.crossing_look_m
                                 ) if crossing else None
         tightest = math.inf
+        if crossing:
+            if zone_s is None:
+                return SafetyVerdict(True, pred.agent_id)
+            zone_xy = path.position(zone_s, ego_now.d_m)
+            to_zone = float(np.hypot(zone_xy[0] - pred.x_m[0], zone_xy[1] - pred.y_m[0]))
         for k, (t, e) in enumerate(zip(taus, ego)):
             if crossing:
-                if zone_s is None:
-                    return SafetyVerdict(True, pred.agent_id)
                 # Distances along each one's path to entering and leaving the zone.
                 half_e = 0.5 * e.length_m + 0.5 * pred.width_m
                 half_o = 0.5 * pred.length_m + 0.5 * e.width_m
                 other_along = float(np.hypot(*(np.array([pred.x_m[k], pred.y_m[k]])
                                                - [pred.x_m[0], pred.y_m[0]])))
-                zone_xy = path.position(zone_s, ego_now.d_m)
-                to_zone = float(np.hypot(zone_xy[0] - pred.x_m[0], zone_xy[1] - pred.y_m[0]))
                 o_dist = to_zone - other_along
                 v = check_crossing(zone_s - e.s_m - half_e, zone_s - e.s_m + half_e,
                                    math.hypot(e.vs_mps, e.vd_mps), o_dist - half_o,

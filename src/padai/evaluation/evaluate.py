@@ -1,7 +1,10 @@
 """Closed-loop evaluation: seeded episodes of one planner in one scenario, scored, as JSON.
 
     padai eval --scenario crossroad --planner constant_speed --episodes 100 --seed 0 \\
-        --json out.json [--workers N] [--checkpoint PATH]
+        --json out.json [--workers N] [--checkpoint PATH] [--gate]
+
+`--gate` runs the planner behind the safety gate (`padai.planners.gated`): its plans pass on to
+the ego only where the RSS safety interaction mechanism finds them safe.
 
 Episodes and seeds: episode i (0-based) drives mode `modes[i % len(modes)]`, the scenario's
 modes in file order, with simulator seed `seed + i`. So 100 episodes of a four-mode scenario
@@ -20,6 +23,7 @@ successful episode to average is null):
     scenario_file   path of the scenario file that was run
     planner         registered planner name
     checkpoint      path given with --checkpoint, or null
+    gate            whether the planner ran behind the safety gate (absent in older files)
     episodes, seed  number of episodes, base seed
     seed_rule       the rule above, as text
     modes           the scenario's modes, in the order episodes cycle through them
@@ -62,6 +66,7 @@ import numpy as np
 from padai.config import ConfigError, read_text, Reader
 from padai.evaluation.rollout import mean_speed, run_episode, Summary
 from padai.planners import make_planner, Planner
+from padai.planners.gated import GatedPlanner
 from padai.progress import Progress
 from padai.sim.simulator import Simulator
 from padai.types import Outcome
@@ -83,6 +88,13 @@ class EvalConfig:
     episodes: int = 100  # number of episodes, modes cycled
     seed: int = 0  # base seed: episode i runs with seed + i
     workers: int = 1  # processes running episodes in parallel
+    gate: bool = False  # the planner runs behind the safety gate
+
+
+def build_planner(name: str, checkpoint: str | None = None, gate: bool = False) -> Planner:
+    """The registered planner `name`, behind the safety gate if `gate`."""
+    planner = make_planner(name, checkpoint)
+    return GatedPlanner(planner) if gate else planner
 
 
 def episode_jobs(modes: tuple[str, ...], episodes: int, seed: int) -> list[tuple[int, str, int]]:
@@ -101,16 +113,24 @@ def run_one(sim: Simulator, planner: Planner, index: int, mode: str,
            'refused_steps': sum(st.refused is not None for st in rec.steps)}
     if sim.scenario.timing == 'trigger':
         run['untimed'] = any(t.untimed for t in rec.triggers)
+    if isinstance(planner, GatedPlanner):
+        run['gate'] = gate_counts([not v.passed for v in planner.verdicts])
     return run, times
+
+
+def gate_counts(replaced: list[bool]) -> dict:
+    """A run's `gate` entry from whether each step followed the gate's replacement."""
+    switches = sum(r and (k == 0 or not replaced[k - 1]) for k, r in enumerate(replaced))
+    return {'replaced_steps': int(sum(replaced)), 'replacements': int(switches)}
 
 
 # A worker process's own simulator and planner, built once by _init_worker.
 _WORKER: tuple[Simulator, Planner] | None = None
 
 
-def _init_worker(scenario_file: str, planner: str, checkpoint: str | None) -> None:
+def _init_worker(scenario_file: str, planner: str, checkpoint: str | None, gate: bool) -> None:
     global _WORKER
-    _WORKER = (Simulator(load_scenario(scenario_file)), make_planner(planner, checkpoint))
+    _WORKER = (Simulator(load_scenario(scenario_file)), build_planner(planner, checkpoint, gate))
 
 
 def _worker_episode(job: tuple[int, str, int]) -> tuple[dict, list[float]]:
@@ -127,11 +147,20 @@ def plan_time_stats(times_s: np.ndarray) -> dict:
             'calls': int(len(ms))}
 
 
-def metrics(runs: list[dict], times_s: np.ndarray) -> dict:
-    """The scored block (rates, mean speed, plan times) of a set of runs."""
+def metrics(runs: list[dict], times_s: np.ndarray, dt_s: float = 0.1) -> dict:
+    """The scored block (rates, mean speed, plan times) of a set of runs (`dt_s`: the
+    scenario's step, for the gate's replacement durations)."""
     s = Summary.of_outcomes((Outcome[r['outcome'].upper()], r['mean_speed_mps']) for r in runs)
     extra = ({'untimed_share': sum(r['untimed'] for r in runs) / len(runs)}
              if runs and 'untimed' in runs[0] else {})
+    if runs and 'gate' in runs[0]:
+        replaced = sum(r['gate']['replaced_steps'] for r in runs)
+        switches = sum(r['gate']['replacements'] for r in runs)
+        extra['gate_stats'] = {
+            'replaced_share': replaced / max(1, sum(r['steps'] for r in runs)),
+            'replacements_per_episode': switches / len(runs),
+            'mean_replacement_s': replaced * dt_s / switches if switches else None,
+            'episodes_replaced': sum(r['gate']['replacements'] > 0 for r in runs) / len(runs)}
     return {**extra, 'episodes': s.episodes, 'success_rate': s.success_rate,
             'collision_rate': s.collision_rate, 'timeout_rate': s.timeout_rate,
             'offroad_rate': s.offroad_rate,
@@ -164,7 +193,7 @@ def evaluate(config: EvalConfig) -> dict:
     if config.workers < 1:
         raise ValueError(f'workers: expected at least 1, got {config.workers}')
     scenario = load_scenario(config.scenario)
-    planner = make_planner(config.planner, config.checkpoint)  # fails here, not in a worker
+    planner = build_planner(config.planner, config.checkpoint, config.gate)  # fails here
     jobs = episode_jobs(scenario.mode_names, config.episodes, config.seed)
     workers = min(config.workers, len(jobs))
     progress = Progress(len(jobs), f'eval {scenario.name}/{config.planner}', 'episode')
@@ -186,7 +215,8 @@ def evaluate(config: EvalConfig) -> dict:
         else:
             ctx = multiprocessing.get_context('spawn')
             with ctx.Pool(workers, _init_worker,
-                          (scenario.file, config.planner, config.checkpoint)) as pool:
+                          (scenario.file, config.planner, config.checkpoint,
+                           config.gate)) as pool:
                 for res in pool.imap_unordered(_worker_episode, jobs):
                     done(res)
             results.sort(key=lambda res: res[0]['index'])
@@ -211,13 +241,13 @@ def assemble_results(scenario: Scenario, config: EvalConfig, runs: list[dict],
         idx = [i for i, run in enumerate(runs) if run['mode'] == mode]
         if idx:
             per_mode[mode] = metrics([runs[i] for i in idx],
-                                     np.concatenate([times[i] for i in idx]))
+                                     np.concatenate([times[i] for i in idx]), scenario.dt_s)
     return {'schema_version': SCHEMA_VERSION, 'scenario': scenario.name,
             'scenario_file': scenario.file, 'planner': config.planner,
-            'checkpoint': config.checkpoint, 'episodes': config.episodes, 'seed': config.seed,
-            'seed_rule': SEED_RULE, 'modes': list(scenario.mode_names),
-            **metrics(runs, np.concatenate(times)), 'per_mode': per_mode, 'runs': runs,
-            'workers': workers, 'wall_time_s': wall_s,
+            'checkpoint': config.checkpoint, 'gate': config.gate, 'episodes': config.episodes,
+            'seed': config.seed, 'seed_rule': SEED_RULE, 'modes': list(scenario.mode_names),
+            **metrics(runs, np.concatenate(times), scenario.dt_s), 'per_mode': per_mode,
+            'runs': runs, 'workers': workers, 'wall_time_s': wall_s,
             'episodes_per_min_per_worker': config.episodes / (wall_s / 60.0) / workers,
             'machine': machine(), 'padai_version': _padai_version(),
             'created_utc': datetime.now(timezone.utc).isoformat(timespec='seconds')}
@@ -306,8 +336,9 @@ def format_summary(results: dict) -> str:
     head = (f'{"mode":<10} {"episodes":>8} {"success%":>8} {"collision%":>10} '
             f'{"timeout%":>8} {"offroad%":>8} {"speed m/s":>9} {"plan p50":>8} '
             f'{"p95 ms":>8} {"p99 ms":>8}')
-    lines = [f'{results["scenario"]} / {results["planner"]}: {results["episodes"]} episodes, '
-             f'seeds {results["seed"]}..{results["seed"] + results["episodes"] - 1}, '
+    gated = ' (gated)' if results.get('gate') else ''
+    lines = [f'{results["scenario"]} / {results["planner"]}{gated}: {results["episodes"]} '
+             f'episodes, seeds {results["seed"]}..{results["seed"] + results["episodes"] - 1}, '
              f'{results["workers"]} worker(s), {results["wall_time_s"]:.1f} s '
              f'({results["episodes_per_min_per_worker"]:.0f} episodes/min/worker)', head,
              '-' * len(head)]

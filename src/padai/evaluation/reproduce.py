@@ -49,7 +49,8 @@ def recorded_scenario(results: dict) -> str:
 def recorded_config(results: dict, workers: int = 1) -> EvalConfig:
     """The evaluation that made `results`."""
     return EvalConfig(recorded_scenario(results), results['planner'], results['checkpoint'],
-                      results['episodes'], results['seed'], workers)
+                      results['episodes'], results['seed'], workers,
+                      bool(results.get('gate', False)))
 
 
 def compare_runs(recorded: list[dict], rerun: list[dict]) -> list[str]:

@@ -4,6 +4,8 @@ It keeps the speed it entered with and stays in lane; when a slower vehicle it c
 its lane within `overtake_gap_m`, it swings out to the far end of the scenario's lateral offset
 range (the opposing lane on a two-lane road) and returns once it has passed. It never slows
 down, never reasons about what it cannot see: the reference for how dangerous each mode is.
+When something else slowed the ego (a safety gate's replacement, a refused plan), it plans back
+up to its speed at `resume_accel_mps2` from the speed the ego has.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ class ConstantSpeedParams:
     return_gap_m: float = 10.0  # move back once the gap behind us to the leader is this [m]
     lane_change_s: float = 3.0  # duration of the lateral move [s]
     slower_by_mps: float = 0.5  # a leader counts as slower below our speed minus this
+    resume_accel_mps2: float = 1.5  # back to its speed after being slowed [m/s^2]
 
 
 class ConstantSpeedPlanner:
@@ -65,8 +68,17 @@ class ConstantSpeedPlanner:
         ego, path, p = obs.ego, obs.road.route_path, self.p
         tau = np.arange(0.0, p.horizon_s + 0.5 * p.dt_s, p.dt_s)
         d, d_rate = self._move.sample(obs, self._target_offset(obs), tau)
-        s = ego.s_m + self.speed * tau
+        if ego.v_mps < self.speed:  # slowed by something else: accelerate back to the speed
+            a = p.resume_accel_mps2
+            t_up = (self.speed - ego.v_mps) / a
+            tc = np.minimum(tau, t_up)
+            s = ego.s_m + ego.v_mps * tc + 0.5 * a * tc ** 2 + self.speed * (tau - tc)
+            v = np.minimum(ego.v_mps + a * tau, self.speed)
+            accel = np.where(tau < t_up, a, 0.0)
+        else:
+            s = ego.s_m + self.speed * tau
+            v = np.full_like(tau, self.speed)
+            accel = np.zeros_like(tau)
         xy = path.position(s, d)
-        yaw = path.heading(s) + np.arctan2(d_rate, max(self.speed, 0.1))
-        v = np.full_like(tau, self.speed)
-        return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, np.zeros_like(tau))
+        yaw = path.heading(s) + np.arctan2(d_rate, np.maximum(v, 0.1))
+        return Trajectory(obs.t_s + tau, xy[:, 0], xy[:, 1], yaw, v, accel)

@@ -13,6 +13,8 @@ worker, M episodes per mode) in every shipped scenario: wall time per plan call 
 episodes per minute, which on one core is the throughput of one `padai eval` worker. Last, the
 Pad-AI planner's time per decision (observation, policy, primitive, safety check) and per plan
 call, with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
+Then the safety gate's time per tick (`padai.decision.gate`, in front of the constant-speed and
+EMP planners, the inner planner's time left out) in every scenario and the four-agent crossroad.
 And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks. Last,
 `padai train`'s environment steps per second on every core (`--train-steps` per run).
 """
@@ -101,6 +103,35 @@ def bench_planners(episodes_per_mode: int) -> None:
             t = r['plan_time_ms']
             print(f'{name:<16} {scenario:<15} {n:>8} {t["p50"]:>7.3f}ms {t["p99"]:>7.3f}ms '
                   f'{r["episodes_per_min_per_worker"]:>12.0f}')
+
+
+def bench_gate(episodes_per_mode: int) -> None:
+    """Print the safety gate's wall time per tick (p50, p99, max) behind the constant-speed and
+    EMP planners, per scenario and in the four-agent crossroad."""
+    from padai.evaluation.evaluate import build_planner, episode_jobs, run_one
+
+    head = (f'{"planner":<16} {"scenario":<24} {"ticks":>6} {"agents":>6} {"gate p50":>9} '
+            f'{"gate p99":>9} {"max":>8} {"replaced":>8}')
+    print(f'\nsafety gate: {episodes_per_mode} episode(s) per mode, per tick (the gate only)')
+    print(head)
+    print('-' * len(head))
+    cases = [(n, load_scenario(n), None) for n in ('overtake', 't_intersection', 'crossroad')]
+    cases.append(('crossroad, four agents', crossroad_four_agents(), ('four',)))
+    for name in ('constant_speed', 'emp'):
+        for label, sc, modes in cases:
+            sim, gated = Simulator(sc), build_planner(name, gate=True)
+            times, agents, replaced = [], [], 0
+            modes = modes or sc.mode_names
+            for job in episode_jobs(modes, episodes_per_mode * len(modes), 0):
+                run_one(sim, gated, *job)
+                times += gated.gate_s
+                agents += [len(st.agent_ids) for st in sim.record.steps[:-1]]
+                replaced += sum(not v.passed for v in gated.verdicts)
+            ms = np.asarray(times) * 1e3
+            print(f'{name:<16} {label:<24} {len(ms):>6} {np.mean(agents):>6.1f} '
+                  f'{np.percentile(ms, 50):>7.3f}ms {np.percentile(ms, 99):>7.3f}ms '
+                  f'{ms.max():>6.2f}ms {replaced / len(ms):>8.1%}')
+    print('target: gate p99 < 2 ms on one core with four agents')
 
 
 def bench_padai(episodes_per_mode: int, checkpoint: str | None) -> None:
@@ -262,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
     bench_env(args.env_steps)
     bench_planners(args.eval_episodes)
     bench_padai(args.eval_episodes, args.padai_checkpoint)
+    bench_gate(args.eval_episodes)
     if args.ros_ticks > 0:
         bench_ros_realtime(args.ros_ticks, cores)
     if args.train_steps > 0:

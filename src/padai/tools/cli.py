@@ -70,7 +70,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from padai.evaluation.evaluate import EvalConfig, evaluate, format_summary, write_results
 
     results = evaluate(EvalConfig(args.scenario, args.planner,
-                                  **given(args, 'checkpoint', 'episodes', 'seed', 'workers')))
+                                  **given(args, 'checkpoint', 'episodes', 'seed', 'workers',
+                                          'gate')))
     print(format_summary(results))
     if args.json is not None:
         print(f'wrote {write_results(results, args.json)}')
@@ -225,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     field_option(p, '--seed', type=int, owner=f'{config}.seed',
                  help='base seed: episode i runs seed + i')
     field_option(p, '--workers', type=int, owner=f'{config}.workers', help='parallel processes')
+    p.add_argument('--gate', action='store_const', const=True, default=None,
+                   help='run the planner behind the safety gate (RSS on predictions of the '
+                   'agents it sees; its plans replaced by the proper response where unsafe)')
     p.add_argument('--json', type=Path, default=None, help='write the results here')
     p.set_defaults(fn=cmd_eval)
 
@@ -333,6 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "plans; NAME (default 'external') is the results' planner; the run's "
                      'ROS_DOMAIN_ID is then $ROS_DOMAIN_ID (0 if unset) unless --domain-id')
     p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
+    p.add_argument('--gate', action='store_true', help='run the gate node between the planner '
+                   '(the stack\'s or the outside one) and the sim: the sim follows only what it '
+                   'passes on (as padai eval --gate)')
     p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
     step = p.add_mutually_exclusive_group()
     step.add_argument('--lockstep', dest='lockstep', action='store_true', default=True,

@@ -78,6 +78,16 @@ def convex_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def pairwise_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Separating-axis test of convex polygons pair by pair: a [N, V, 2] against b [N, W, 2];
+    bool [N], True where a[i] and b[i] overlap (touching counts, as in `convex_overlap`)."""
+    axes = np.concatenate([polygon_axes(a), polygon_axes(b)], axis=1)  # [N, V+W, 2]
+    pa = np.einsum('nvk,nak->nav', a, axes)  # [N, A, V]
+    pb = np.einsum('nwk,nak->naw', b, axes)  # [N, A, W]
+    separated = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))  # [N, A]
+    return ~separated.any(axis=1)
+
+
 def _sat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     n = b.shape[0]
     axes_a = np.broadcast_to(polygon_axes(a), (n,) + a.shape)  # [N, V, 2]
