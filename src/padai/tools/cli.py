@@ -338,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
                      'ROS_DOMAIN_ID is then $ROS_DOMAIN_ID (0 if unset) unless --domain-id')
     p.add_argument('--checkpoint', default=None, help="learned weights (default: the planner's)")
     p.add_argument('--gate', action='store_true', help='run the gate node between the planner '
-                   '(the stack\'s or the outside one) and the sim: the sim follows only what it '
+                   "(the stack's or the outside one) and the sim: the sim follows only what it "
                    'passes on (as padai eval --gate)')
     p.add_argument('--episodes', type=int, default=1, help='episodes, modes cycled evenly')
     step = p.add_mutually_exclusive_group()
