@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 gate clean distclean
 
 setup:
 	scripts/setup.sh
@@ -62,6 +62,32 @@ baselines: setup
 	      --workers $(BASELINE_WORKERS) --json $(BASELINE_DIR)/$$s-$$p.json || exit 1; \
 	  done; done; \
 	padai report $(BASELINE_DIR)/*.json -o $(BASELINE_DIR)/report
+
+# The safety gate's table (docs/safety_gate.md): EMP and constant speed behind the gate
+# in-process (padai eval --gate), and the outside example planner (examples/lane_follower.py)
+# raw and gated through the ROS stack (scripts/score_outside.sh), 100 episodes per scenario on
+# seeds 1000-1099; then the table beside the raw EMP and constant-speed results of `make
+# baselines`, and the figures of docs/safety_gate.md. About an hour on two cores.
+GATE_DIR ?= results/gate
+gate: setup
+	$(IN_ENV) mkdir -p $(GATE_DIR) && for s in overtake t_intersection crossroad; do \
+	  for p in constant_speed emp; do \
+	    padai eval --scenario $$s --planner $$p --gate --episodes 100 --seed 1000 \
+	      --workers $(BASELINE_WORKERS) --json $(GATE_DIR)/$$s-$$p-gated.json || exit 1; \
+	  done; \
+	  for g in '' --gate; do \
+	    scripts/score_outside.sh examples/lane_follower.py lane_follower $$s \
+	      $(GATE_DIR)/$$s-lane_follower$${g:+-gated}.json --episodes 100 --seed 1000 $$g \
+	      || exit 1; \
+	  done; done; \
+	padai report $(BASELINE_DIR)/*-constant_speed.json $(BASELINE_DIR)/*-emp.json \
+	  $(GATE_DIR)/*.json -o $(GATE_DIR)/report && \
+	padai report $(BASELINE_DIR)/t_intersection-constant_speed.json \
+	  $(GATE_DIR)/t_intersection-constant_speed-gated.json --runs 1 -o docs/img/gate/saved && \
+	padai report $(GATE_DIR)/t_intersection-emp-gated.json --runs --trigger-figures \
+	  -o docs/img/gate/too_late && \
+	padai report $(BASELINE_DIR)/overtake-emp.json $(GATE_DIR)/overtake-emp-gated.json \
+	  --runs 5 -o docs/img/gate/overtake
 
 # Benchmark v1 (src/padai/world/scenarios/v1/: hidden agents timed at reset), kept so that its
 # recorded results (results/v1/) reproduce: `padai reproduce results/v1/baselines/*.json`.

@@ -1,4 +1,4 @@
-"""An outside planner for the Pad-AI sim: follows the ego's route at its current speed.
+"""An outside planner for the Pad-AI sim: follows the ego's route at the speed it started with.
 
     source scripts/env.sh
     python examples/lane_follower.py &
@@ -7,8 +7,9 @@
 It knows the stack only by its topics and messages (it imports no `padai`): for each
 `/padai/ego/state` it publishes a `nav_msgs/Path` on `/padai/ego/path_command`, stamped with the
 state's stamp, whose poses lie on the route's lane centrelines (`/padai/map`) 0.1 s apart for
-3 s at the ego's speed. The lockstep sim advances as soon as that answer arrives. The contract
-(QoS, stamps, the map's timing) is in docs/ros.md, "Scoring your own planner".
+3 s at the speed the ego had at the episode's start (back up to it at 1.5 m/s^2 when something,
+a safety gate say, slowed the ego). The lockstep sim advances as soon as that answer arrives.
+The contract (QoS, stamps, the map's timing) is in docs/ros.md, "Scoring your own planner".
 """
 
 import math
@@ -24,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from padai_msgs.msg import EgoState, EpisodeStatus, LaneMap
 
 STEP_NS, POSES = 100_000_000, 31  # 0.1 s apart, 3 s ahead
+RESUME_MPS2 = 1.5  # back to the set speed at this acceleration [m/s^2]
 
 
 class LaneFollower(Node):
@@ -36,6 +38,7 @@ class LaneFollower(Node):
         self.route = None  # [(x, y)] along the ego route's centrelines [m]
         self.waiting = None  # an ego state that came before the map
         self.episode = None  # (scenario, mode, seed) of the last status
+        self.speed = None  # the set speed: the ego's at the episode's start [m/s]
         self.pub = self.create_publisher(Path, '/padai/ego/path_command', 10)
         self.create_subscription(LaneMap, '/padai/map', self.on_map, latched)
         self.create_subscription(EgoState, '/padai/ego/state', self.on_ego, latched)
@@ -65,8 +68,15 @@ class LaneFollower(Node):
         path.header.stamp = msg.header.stamp  # the state's stamp: which step this plan answers
         path.header.frame_id = msg.header.frame_id
         t0_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if t0_ns == 0 or self.speed is None:  # an episode starts at time 0
+            self.speed = msg.speed_mps
+        v0, v = msg.speed_mps, max(self.speed, msg.speed_mps)
+        t_up = (v - v0) / RESUME_MPS2  # until back at the set speed [s]
         for k in range(POSES):
-            x, y, yaw = self.along(msg.route_s_m + msg.speed_mps * 0.1 * k)
+            tau = 0.1 * k
+            tc = min(tau, t_up)
+            x, y, yaw = self.along(msg.route_s_m + v0 * tc + 0.5 * RESUME_MPS2 * tc * tc
+                                   + v * (tau - tc))
             pose = PoseStamped()  # a header of its own (a message field is a reference)
             pose.header.frame_id = msg.header.frame_id
             t_ns = t0_ns + k * STEP_NS  # integer nanoseconds: exact stamps

@@ -4,11 +4,11 @@ ROS graph of the real nodes, as the Markdown page `docs/topics.md`:
     python -m padai_ros.topic_table > docs/topics.md
 
 The nodes (sim, visibility, prediction, planner and gate with their defaults, viz saving to a
-temporary file) are made in one process with their default parameters, and what each one offers is read
-back from the graph: names, types and the QoS policies that decide matching (reliability and
-durability; the history depth is not in the graph). So the page cannot drift from the code; a
-test regenerates it and compares. The record and replay nodes are left out: their topics are
-whatever they are told to record or the bag holds (`docs/bags.md`).
+temporary file) are made in one process with their default parameters, and what each one offers
+is read back from the graph: names, types and the QoS policies that decide matching
+(reliability and durability; the history depth is not in the graph). So the page cannot drift
+from the code; a test regenerates it and compares. The record and replay nodes are left out:
+their topics are whatever they are told to record or the bag holds (`docs/bags.md`).
 """
 
 from __future__ import annotations

@@ -213,3 +213,45 @@ def test_the_constant_speed_planner_is_unchanged_while_nothing_slows_it(mode, se
         traj = planner.plan(obs)
         assert np.all(traj.v_mps == planner.speed) and np.all(traj.a_mps2 == 0.0)
         obs = sim.step(traj).observation
+
+
+def test_report_rows_gated_results_apart_with_the_gate_table(tmp_path, capsys):
+    """`padai report` keeps a gated planner's results in a row of its own, adds the gate's
+    table, draws gated episodes through the gate, and skips figures of an outside planner."""
+    from padai.evaluation.evaluate import write_results
+    from padai.tools.cli import main
+
+    raw = write_results(evaluate(EvalConfig('t_intersection', 'constant_speed', episodes=2,
+                                            seed=2001)), tmp_path / 'raw.json')
+    gated = evaluate(EvalConfig('t_intersection', 'constant_speed', episodes=2, seed=2001,
+                                gate=True))
+    gated_path = write_results(gated, tmp_path / 'gated.json')
+    outside = write_results(dict(gated, planner='lane_follower'), tmp_path / 'outside.json')
+    out = tmp_path / 'report'
+    assert main(['report', str(raw), str(gated_path), str(outside), '-o', str(out),
+                 '--runs', '1']) == 0
+    md = (out / 'table.md').read_text()
+    rows = [line.split(' | ')[0] for line in md.splitlines()[2:5]]
+    assert rows == ['| constant_speed', '| constant_speed + gate', '| lane_follower + gate']
+    g = gated['gate_stats']
+    assert (f'| constant_speed + gate | {100 * g["replaced_share"]:.1f} % / '
+            f'{g["replacements_per_episode"]:.1f} / ') in md
+    assert '| lane_follower + gate |' in md
+    pngs = sorted(p.name for p in (out / 'figures').glob('*.png'))
+    assert [p.rsplit('_', 1)[0] for p in pngs] == [
+        'constant_speed_gated_t_intersection_001_early_seed2002',
+        'constant_speed_t_intersection_001_early_seed2002']
+    assert 'lane_follower is no registered planner' in capsys.readouterr().err
+
+
+def test_every_replacement_is_one_the_ego_may_follow():
+    """EMP's overtake behind the gate (seed 2003, `several`): the proper response's settling
+    lateral motion at a crawl exceeds the curvature limit there, so the gate brakes in lane
+    instead; the simulator refuses none of what the gate passes on."""
+    sim, gated, followed, observations = gated_episode('overtake', 'several', 2003, 'emp')
+    gate = gated.gate
+    replaced = [k for k, v in enumerate(gated.verdicts) if not v.passed]
+    assert replaced and not any(st.refused for st in sim.record.steps)
+    in_lane = [k for k in replaced if gate.problem(
+        proper_response(observations[k], gate.decel_mps2), observations[k]) is not None]
+    assert in_lane  # the case this covers happened

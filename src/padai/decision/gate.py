@@ -18,10 +18,11 @@ step it takes the newest plan and
   (not the one refused) passes: a plan the gate refused is never followed later.
 - When the situation is already dangerous (RSS is violated now, at the ego's present state, so
   no braking at RSS's b_min can restore it: an agent appeared close), the replacement brakes at
-  the ego's limit instead, and one exception holds, the last resort: when, over `contact_horizon_s`, the predicted motion of the
-  agents touches the braking ego but not the plan's, the plan is passed (with that reason). RSS
-  assumes the other brakes too; the hidden cars of these scenarios need not, and braking in the
-  oncoming lane can turn an overtake that would have finished into a head-on collision.
+  the ego's limit instead, and one exception holds, the last resort: when, over
+  `contact_horizon_s`, the predicted motion of the agents touches the braking ego but not the
+  plan's, the plan is passed (with that reason). RSS assumes the other brakes too; the hidden
+  cars of these scenarios need not, and braking in the oncoming lane can turn an overtake that
+  would have finished into a head-on collision.
 
 The gate passes nothing it did not check at this step: a plan that keeps coming (an outside
 planner at 1 Hz, a primitive) is checked again at every step against fresh predictions, as the
@@ -37,7 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from padai.decision.safety import proper_response, SafetyConfig, SafetyMechanism, SafetyVerdict
-from padai.decision.trajectory import check_trajectory, step_reach_m, Trajectory
+from padai.decision.trajectory import (check_trajectory, step_reach_m, stopping_trajectory,
+                                      Trajectory)
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import Observation
 from padai.world.geometry import box_corners, pairwise_overlap
@@ -175,6 +177,22 @@ class SafetyGate:
         return check_trajectory(plan, obs.t_s, sc.dt_s, np.array([ego.x_m, ego.y_m]), limits,
                                 reach_m=step_reach_m(ego.v_mps, sc.dt_s, limits))
 
+    def _response(self, obs: Observation, decel_mps2: float) -> Trajectory:
+        """The proper response at `decel_mps2`; where its settling lateral motion is more than
+        the ego may follow (`problem`: at a crawl its heading turns faster than the curvature
+        limit allows), the same braking in lane at the ego's lateral offset, which is what the
+        simulator itself does with a plan it refuses."""
+        response = proper_response(obs, decel_mps2)
+        if self.problem(response, obs) is None:
+            return response
+        path, ego = obs.road.route_path, obs.ego
+
+        def in_lane(tau: np.ndarray, s: np.ndarray, v: np.ndarray):
+            xy = path.position(s, np.full_like(s, ego.d_m))
+            return xy[:, 0], xy[:, 1], path.heading(s)
+
+        return stopping_trajectory(obs.t_s, ego.v_mps, decel_mps2, in_lane, ego.s_m)
+
     def _replace(self, obs: Observation, reason: str, verdict: SafetyVerdict | None = None,
                  decel_mps2: float | None = None) -> GateStep:
         """Follow the proper response: the one held, rebuilt from the ego's state when it runs
@@ -183,7 +201,7 @@ class SafetyGate:
         held = self.replacement
         if (held is None or held.t_s[-1] - obs.t_s < _REBUILD_LEFT_S
                 or decel > self.replacement_decel):
-            self.replacement, self.replacement_decel = proper_response(obs, decel), decel
+            self.replacement, self.replacement_decel = self._response(obs, decel), decel
         if self.replaced_since_s is None:
             self.replaced_since_s = obs.t_s
         return GateStep(self.replacement, GateVerdict(

@@ -25,10 +25,10 @@ class GatedPlanner:
     """`inner`'s plans through a `SafetyGate` (constant-velocity predictions by default, as the
     prediction node's)."""
 
-    def __init__(self, inner: Planner, predictor: Predictor | None = None):
+    def __init__(self, inner: Planner, predictor: Predictor | None = None, **gate_options):
         self.inner = inner
         self.name = inner.name
-        self.gate = SafetyGate(predictor or ConstantVelocityPredictor())
+        self.gate = SafetyGate(predictor or ConstantVelocityPredictor(), **gate_options)
         self.verdicts: list[GateVerdict] = []  # this episode's, one per step
         self.gate_s: list[float] = []  # wall time of the gate at each step [s] (make bench)
         self._plan: Trajectory | None = None  # the inner planner's newest plan

@@ -96,9 +96,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     from padai.tools.report import make_report
 
     for path in make_report(args.results, args.out, figures=args.figures,
-                            trigger_figures=args.trigger_figures):
+                            trigger_figures=args.trigger_figures, runs=args.runs):
         print(f'wrote {path}')
     return 0
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from padai.learning.ablate import command_line
+
+    return command_line(args)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -247,12 +253,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--trigger-figures', action='store_true', help='also, per file, the first '
                    'collision with a hidden agent timed at its trigger (benchmark v2), with the '
                    'visible region at the trigger')
+    p.add_argument('--runs', type=int, nargs='*', default=None, metavar='I',
+                   help='figures of these episodes (indices) of each file instead (none: no '
+                   'episode figures, only --trigger-figures)')
     p.set_defaults(fn=cmd_report)
 
     p = sub.add_parser('train', help='train the Pad-AI policy with PPO on one scenario')
     from padai.learning.train import add_arguments
     add_arguments(p)
     p.set_defaults(fn=cmd_train)
+
+    p = sub.add_parser('ablate', help="the paper's ablation study: train every variant from "
+                       'scratch on a budget, evaluate, table and figures')
+    from padai.learning.ablate import add_arguments as ablate_arguments
+    ablate_arguments(p)
+    p.set_defaults(fn=cmd_ablate)
 
     p = sub.add_parser('teacher', help='the scripted teacher of `padai train --teacher` alone '
                        "on padai eval's episodes: outcome rates and mean speed as JSON")

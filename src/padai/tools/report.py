@@ -15,7 +15,13 @@ episode of each outcome in each results file; with `--figures N`, its first N ep
 
 With `--trigger-figures` (benchmark v2), per results file also the first collision with a hidden
 agent timed at its trigger, the visible region at the trigger drawn strong: what the ego could
-see when the agent started (`figures/trigger_*.png`).
+see when the agent started (`figures/trigger_*.png`). `--runs I ...` draws those episodes (by
+index) of each file instead of the default choice.
+
+Results of a planner behind the safety gate (`padai eval --gate`) are rows of their own
+('emp + gate'), and the table gets a second part: how often the gate replaced the plans
+(`gate_stats`). Results of an outside planner (`padai stack up --external-planner`) are in the
+tables, but their episodes cannot be re-run in-process, so they get no figures.
 """
 
 from __future__ import annotations
@@ -26,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from padai.evaluation.evaluate import load_results
+from padai.evaluation.evaluate import build_planner, load_results
 from padai.evaluation.reproduce import recorded_scenario
 from padai.evaluation.rollout import run_episode
-from padai.planners import make_planner
+from padai.planners import PLANNERS
 from padai.sim.simulator import EpisodeRecord, Simulator, Triggered
 from padai.tools.render import draw_map, EGO, HIDDEN, save, SEEN, VISIBLE
 from padai.world.geometry import box_corners_one
@@ -39,9 +45,11 @@ METRICS = (('SR %', 'sr_pct'), ('CR %', 'cr_pct'), ('speed m/s', 'speed_mps'))
 
 
 def planner_label(results: dict) -> str:
-    """The table row of a results file: the planner, and its checkpoint's file name if any."""
+    """The table row of a results file: the planner, its checkpoint's file name if any, and
+    '+ gate' behind the safety gate."""
     ckpt = results.get('checkpoint')
-    return results['planner'] if ckpt is None else f'{results["planner"]} ({Path(ckpt).name})'
+    label = results['planner'] if ckpt is None else f'{results["planner"]} ({Path(ckpt).name})'
+    return f'{label} + gate' if results.get('gate') else label
 
 
 def gather(files: list[Path]) -> dict[tuple[str, str], tuple[Path, dict]]:
@@ -101,6 +109,33 @@ def oracle_fractions(cells: dict[tuple[str, str], tuple[Path, dict]], scenarios:
     return lines
 
 
+def gate_lines(cells: dict[tuple[str, str], tuple[Path, dict]], scenarios: list[str]
+               ) -> list[str]:
+    """Markdown lines: for each gated planner and scenario, the share of steps the gate
+    replaced, replacements per episode, their mean duration and the share of episodes with
+    one; none when no file is gated."""
+    gated = list(dict.fromkeys(p for (p, _), (_, res) in cells.items() if 'gate_stats' in res))
+    if not gated:
+        return []
+    lines = ['', 'Safety gate: share of steps replaced by the proper response, replacements '
+             'per episode, mean replacement [s], share of episodes with one:', '',
+             '| planner | ' + ' | '.join(scenarios) + ' |',
+             '|---' + '|---:' * len(scenarios) + '|']
+    for planner in gated:
+        values = []
+        for sc in scenarios:
+            g = cells.get((planner, sc), (None, {}))[1].get('gate_stats')
+            if g is None:
+                values.append('-')
+                continue
+            mean = '-' if g['mean_replacement_s'] is None else f'{g["mean_replacement_s"]:.2f}'
+            values.append(f'{100 * g["replaced_share"]:.1f} % / '
+                          f'{g["replacements_per_episode"]:.1f} / {mean} s / '
+                          f'{100 * g["episodes_replaced"]:.0f} %')
+        lines.append(f'| {planner} | ' + ' | '.join(values) + ' |')
+    return lines
+
+
 def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) -> list[Path]:
     """Write `table.md` (rounded, '-' where missing) and `table.csv` (full precision, empty
     where missing)."""
@@ -116,6 +151,7 @@ def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) 
         values = [fmt(x, 2 if i % 3 == 2 else 1) for i, x in enumerate(row[1:])]
         lines.append('| ' + ' | '.join([row[0]] + values) + ' |')
     lines += oracle_fractions(cells, scenarios)
+    lines += gate_lines(cells, scenarios)
     n = sorted({res['episodes'] for _, res in cells.values()})
     lines += ['', 'SR: success rate, CR: collision rate, speed: mean ego speed of the successful '
               f'episodes [m/s]; {"/".join(map(str, n))} episodes per cell, modes split evenly.',
@@ -131,8 +167,12 @@ def write_table(cells: dict[tuple[str, str], tuple[Path, dict]], out_dir: Path) 
     return [md, path_csv]
 
 
-def choose_runs(results: dict, figures: int | None) -> list[dict]:
-    """The first `figures` runs, or (None) the first run of each outcome, in episode order."""
+def choose_runs(results: dict, figures: int | None, runs: list[int] | None = None
+                ) -> list[dict]:
+    """The runs of indices `runs`, else the first `figures` runs, else (None) the first run of
+    each outcome, in episode order."""
+    if runs is not None:
+        return [r for r in results['runs'] if r['index'] in set(runs)]
     if figures is not None:
         return results['runs'][:figures]
     first: dict[str, dict] = {}
@@ -145,7 +185,8 @@ def replay(results: dict, run: dict) -> tuple[Simulator, EpisodeRecord]:
     """Re-run one episode of a results file in-process."""
     scenario = load_scenario(recorded_scenario(results))
     sim = Simulator(scenario)
-    planner = make_planner(results['planner'], results.get('checkpoint'))
+    planner = build_planner(results['planner'], results.get('checkpoint'),
+                            bool(results.get('gate')))
     record = run_episode(sim, planner, run['mode'], run['seed'])
     if record.outcome.name.lower() != run['outcome'] or len(record.steps) - 1 != run['steps']:
         print(f'padai report: warning: {results["scenario"]}/{results["planner"]} episode '
@@ -276,20 +317,25 @@ def trigger_collision(results: dict) -> tuple[dict, Simulator, EpisodeRecord, Tr
 
 def _episode_stem(results: dict, run: dict) -> tuple[str, str]:
     """(file-name stem, title) of a figure of `run` of `results`."""
-    stem = (f'{results["planner"]}_{results["scenario"]}_{run["index"]:03d}_{run["mode"]}_seed'
-            f'{run["seed"]}')
+    gated = '_gated' if results.get('gate') else ''
+    stem = (f'{results["planner"]}{gated}_{results["scenario"]}_{run["index"]:03d}_{run["mode"]}'
+            f'_seed{run["seed"]}')
     title = (f'{planner_label(results)} / {results["scenario"]} / {run["mode"]} / seed '
              f'{run["seed"]}')
     return stem, title
 
 
 def make_report(files: list[Path], out_dir: Path, figures: int | None = None,
-                trigger_figures: bool = False) -> list[Path]:
+                trigger_figures: bool = False, runs: list[int] | None = None) -> list[Path]:
     """Table and figures for `files` into `out_dir`; the paths written."""
     out_dir = Path(out_dir)
     cells = gather(files)
     written = write_table(cells, out_dir)
-    for _, res in cells.values():
+    for path, res in cells.values():
+        if res['planner'] not in PLANNERS:
+            print(f'padai report: {path}: {res["planner"]} is no registered planner (an outside '
+                  'one?): no figures', file=sys.stderr)
+            continue
         found = trigger_collision(res) if trigger_figures else None
         if found:
             run, sim, record, tr = found
@@ -297,7 +343,7 @@ def make_report(files: list[Path], out_dir: Path, figures: int | None = None,
             written.append(draw_episode(
                 sim, record, out_dir / 'figures' / f'trigger_{stem}.png', mark=tr,
                 title=f'{title}: agent {tr.agent_id} starts hidden at {tr.t_s:.1f} s'))
-        for run in choose_runs(res, figures):
+        for run in choose_runs(res, figures, runs):
             sim, record = replay(res, run)
             stem, title = _episode_stem(res, run)
             written.append(draw_episode(sim, record, out_dir / 'figures' /
