@@ -81,7 +81,9 @@ gate: setup
 	      || exit 1; \
 	  done; done; \
 	padai report $(BASELINE_DIR)/*-constant_speed.json $(BASELINE_DIR)/*-emp.json \
-	  $(GATE_DIR)/*.json -o $(GATE_DIR)/report && \
+	  $(GATE_DIR)/*-constant_speed-gated.json $(GATE_DIR)/*-emp-gated.json \
+	  $(GATE_DIR)/*-lane_follower.json $(GATE_DIR)/*-lane_follower-gated.json --runs \
+	  -o $(GATE_DIR)/report && \
 	padai report $(BASELINE_DIR)/t_intersection-constant_speed.json \
 	  $(GATE_DIR)/t_intersection-constant_speed-gated.json --runs 1 -o docs/img/gate/saved && \
 	padai report $(GATE_DIR)/t_intersection-emp-gated.json --runs --trigger-figures \
