@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 gate clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 gate ablations clean distclean
 
 setup:
 	scripts/setup.sh
@@ -90,6 +90,15 @@ gate: setup
 	  -o docs/img/gate/too_late && \
 	padai report $(BASELINE_DIR)/overtake-emp.json $(GATE_DIR)/overtake-emp-gated.json \
 	  --runs 5 -o docs/img/gate/overtake
+
+# The paper's ablation study (docs/ablations.md, `padai ablate --help`): eight variants trained
+# from scratch on ABLATION_BUDGET environment steps each, three seeds, ABLATION_JOBS runs at a
+# time, each final policy evaluated on 100 episodes from seed 1000; into results/ablations/
+# (runs in runs/ablations/, resumable). 8192 steps: ~1.5 h on the 2-core development machine.
+ABLATION_BUDGET ?= 8192
+ABLATION_JOBS ?= 2
+ablations: setup
+	$(IN_ENV) padai ablate --budget $(ABLATION_BUDGET) --jobs $(ABLATION_JOBS)
 
 # Benchmark v1 (src/padai/world/scenarios/v1/: hidden agents timed at reset), kept so that its
 # recorded results (results/v1/) reproduce: `padai reproduce results/v1/baselines/*.json`.
