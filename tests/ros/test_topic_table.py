@@ -15,8 +15,14 @@ PAGE = Path(__file__).resolve().parents[2] / 'docs' / 'topics.md'
 def test_the_topics_page_matches_the_nodes(ros_interfaces):
     from padai_ros.topic_table import endpoints, markdown
     table = endpoints()
-    assert [e['node'] for e in table] == ['sim', 'visibility', 'prediction', 'planner', 'viz']
+    assert [e['node'] for e in table] == ['sim', 'visibility', 'prediction', 'planner', 'gate',
+                                          'viz']
     sim = table[0]
+    gate = table[4]  # takes the sim's two inputs, publishes what the gated sim follows
+    assert {t for t, _, _ in gate['subscribes']} >= {'/padai/planning/trajectory',
+                                                      '/padai/ego/path_command'}
+    assert ('/padai/gate/trajectory', 'padai_msgs/msg/Trajectory',
+            'reliable, transient local') in gate['publishes']
     assert ('/padai/map', 'padai_msgs/msg/LaneMap', 'reliable, transient local') in sim[
         'publishes']
     assert sim['services'] == [('/padai/reset_episode', 'padai_msgs/srv/ResetEpisode')]
