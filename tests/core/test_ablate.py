@@ -76,7 +76,7 @@ def test_a_tiny_study_runs_end_to_end_and_resumes(tmp_path, capsys):
         res = json.loads((out / slug(v) / 'seed1.json').read_text())
         assert res['episodes'] == 2 and res['seed'] == 1000 and res['planner'] == 'padai'
         assert (out / slug(v) / 'seed1.scalars.csv').stat().st_size > 0
-    assert (out / 'fig_safety.png').read_bytes()[:4] == b'\x89PNG'
+    assert (out / 'fig_safety.png').read_bytes()[:4] == b'\x89PNG'  # figures_dir: out
     assert '`overtake/no_safety`' in (out / 'table.md').read_text()
     # Again: nothing is trained again (the runs are there), the evaluation is the same.
     stamp = (runs / slug(variants[0]) / 'seed1' / 'last.pt').stat().st_mtime_ns

@@ -16,9 +16,9 @@ interrupted study picks up where it stopped. Each final checkpoint (`last.pt`) i
 Into `--out` (kept in the repository): `<variant>/seed<N>.json` (the evaluation, padai eval's
 schema), `<variant>/seed<N>.scalars.csv` (the run's training scalars), `summary.json` (per
 variant: the runs, mean and spread of success, collision and speed; per comparison the change
-against the reference and the paper's), `table.md`, and the figures `fig_<study>.png` (training
-return and success rate against environment steps, mean over seeds with the min-max band), like
-the paper's Fig. 8.
+against the reference and the paper's) and `table.md`; into `--figures` (docs/img/ablations)
+`fig_<study>.png` (training return and success rate against environment steps, mean over seeds
+with the min-max band), like the paper's Fig. 8.
 """
 
 from __future__ import annotations
@@ -129,7 +129,8 @@ def _evaluate(variant: str, seed: int, run: Path, out_dir: Path, episodes: int,
 
 
 def run_study(variants: list[str], seeds: list[int], budget: int, runs_dir: Path,
-              out_dir: Path, jobs: int, episodes: int, eval_seed: int) -> None:
+              out_dir: Path, jobs: int, episodes: int, eval_seed: int,
+              figures_dir: Path | None = None) -> None:
     """Train every (variant, seed), `jobs` at a time; then evaluate each (one at a time,
     `jobs` workers: ONNX export is not thread-safe) and `report`."""
     pairs = [(v, s) for v in variants for s in seeds]
@@ -146,7 +147,7 @@ def run_study(variants: list[str], seeds: list[int], budget: int, runs_dir: Path
         res = _evaluate(variant, seed, run, out_dir, episodes, eval_seed, jobs)
         say(f'{variant} seed {seed}: success {100 * res["success_rate"]:.0f} %, collision '
             f'{100 * res["collision_rate"]:.0f} %')
-    for path in report(out_dir, budget):
+    for path in report(out_dir, budget, figures_dir):
         say(f'wrote {path}')
 
 
@@ -273,8 +274,10 @@ def table(summary: dict, budget: int | None) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def report(out_dir: Path, budget: int | None = None) -> list[Path]:
-    """summary.json, table.md and the figures from what `out_dir` holds; the paths written."""
+def report(out_dir: Path, budget: int | None = None, figures_dir: Path | None = None
+           ) -> list[Path]:
+    """summary.json and table.md from what `out_dir` holds, and the figures (into
+    `figures_dir`, default `out_dir`); the paths written."""
     summary = summarize(out_dir)
     if budget is not None:
         summary['budget_steps'] = budget
@@ -286,7 +289,7 @@ def report(out_dir: Path, budget: int | None = None) -> list[Path]:
     written[0].write_text(json.dumps(summary, indent=1) + '\n')
     written[1].write_text(table(summary, summary.get('budget_steps')))
     for st in STUDIES:
-        path = figure(out_dir, st, out_dir / f'fig_{st.name}.png')
+        path = figure(out_dir, st, (figures_dir or out_dir) / f'fig_{st.name}.png')
         if path is not None:
             written.append(path)
     return written
@@ -301,6 +304,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--out', type=Path, default=Path('results/ablations'))
     p.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=list(VARIANTS),
                    metavar='VARIANT', help=f'default: all of {", ".join(VARIANTS)}')
+    p.add_argument('--figures', type=Path, default=Path('docs/img/ablations'),
+                   help='where the figures go')
     p.add_argument('--eval-episodes', type=int, default=100)
     p.add_argument('--eval-seed', type=int, default=1000)
     p.add_argument('--report-only', action='store_true',
@@ -309,7 +314,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def command_line(args: argparse.Namespace) -> int:
     if args.report_only:
-        for path in report(args.out):
+        for path in report(args.out, figures_dir=args.figures):
             print(f'wrote {path}')
         return 0
     for name in ('budget', 'jobs', 'eval_episodes'):
@@ -317,5 +322,5 @@ def command_line(args: argparse.Namespace) -> int:
             raise ValueError(f'--{name.replace("_", "-")}: expected at least 1, got '
                              f'{getattr(args, name)}')
     run_study(args.variants, args.seeds, args.budget, args.runs_dir, args.out, args.jobs,
-              args.eval_episodes, args.eval_seed)
+              args.eval_episodes, args.eval_seed, args.figures)
     return 0
