@@ -14,7 +14,10 @@ time, then advances; so a ROS run makes the same decisions as an in-process run.
 within `lockstep_timeout_s` of wall time, the ego brakes for that step (and a warning says so).
 Real time: the sim advances at `rate_hz` of wall time on the newest trajectory; one older than
 `stale_after_s` (simulation time), or stamped ahead of the sim's clock, is not followed and the
-ego brakes in lane.
+ego brakes in lane. Where the newest plan may not be followed (refused by the simulator's check,
+another frame, stale), the newest one that could be followed when it came, if it still can, is
+followed instead: a flood of bad plans from one publisher does not push a good planner's plans
+out.
 
 A plan whose `header.frame_id` (or a Path pose's, where set) is not `frame_id` is refused. Every
 refused step says why in `EpisodeStatus.refused` (the simulator's check, 'stale: ...',
@@ -72,6 +75,8 @@ class SimNode(Node):
         self.sim: Simulator | None = None
         # (stamp ns, newest received or None, why it may not be followed or None)
         self.trajectory: tuple[int, Trajectory | None, str | None] | None = None
+        # real time: (stamp ns, plan) of the newest plan that passed every check when it came
+        self.followable: tuple[int, Trajectory] | None = None
         self.waiting_since = 0.0  # wall time the current step was published (lockstep)
         pub = self.create_publisher
         self.pub_clock = pub(ClockMsg, topics.CLOCK, qos.CLOCK)
@@ -110,7 +115,7 @@ class SimNode(Node):
                 0.0, sim.buildings, [b.building_id for b in sc.buildings],
                 pm.Occluder.STATIC_BUILDING, self.p.frame_id))
         self.scenario_name = scenario
-        self.trajectory = None
+        self.trajectory = self.followable = None
         self.get_logger().info(f'episode {sc.name}/{self.sim.mode} seed {seed}')
         self.publish_step(refused=None)
 
@@ -185,11 +190,16 @@ class SimNode(Node):
 
     def take(self, stamp_ns: int, traj: Trajectory | None, why: str | None = None) -> None:
         """Keep the newest plan (or why it may not be followed); in lockstep, answer the
-        waiting step with it."""
+        waiting step with it; in real time, also keep it as the newest followable plan if it
+        passes every check now."""
         self.trajectory = (stamp_ns, traj, why)
-        if self.p.lockstep and self.running and stamp_ns == nanoseconds(stamp(self.sim.t)):
-            self.advance(traj, why or 'no trajectory')
-
+        if not self.running:
+            return
+        if self.p.lockstep:
+            if stamp_ns == nanoseconds(stamp(self.sim.t)):
+                self.advance(traj, why or 'no trajectory')
+        elif why is None and self._age_problem(stamp_ns) is None and self.sim.check(traj) is None:
+            self.followable = (stamp_ns, traj)
     def check_lockstep_timeout(self) -> None:
         if not self.running:
             return
@@ -200,21 +210,35 @@ class SimNode(Node):
             self.advance(None)
 
     def tick(self) -> None:
-        if not self.running:
-            return
-        traj, why = None, 'no trajectory'
-        if self.trajectory is not None:
-            stamp_ns, newest, refusal = self.trajectory
-            age_ns = nanoseconds(stamp(self.sim.t)) - stamp_ns
-            if age_ns < 0:  # a stamp ahead of the clock would never go stale
-                why = (f'newest plan stamped {-age_ns / 1e9:.3f} s ahead of the clock '
-                       f'(t = {self.sim.t:.3f} s)')
-            elif age_ns > self.p.stale_after_s * 1e9:
-                why = (f'stale: the newest plan is {age_ns / 1e9:.3f} s old (stale_after_s '
-                       f'{self.p.stale_after_s:g})')
-            else:
-                traj, why = newest, refusal or why
-        self.advance(traj, why)
+        if self.running:
+            self.advance(*self.choose())
+
+    def choose(self) -> tuple[Trajectory | None, str | None]:
+        """Real time: the plan to follow now, or None and why: the newest plan if it is fresh
+        and passes the simulator's check, else the newest plan that passed when it came if it
+        still passes, else none, with the newest plan's reason."""
+        if self.trajectory is None:
+            return None, 'no trajectory'
+        stamp_ns, newest, why = self.trajectory
+        why = self._age_problem(stamp_ns) or why or self.sim.check(newest)
+        if why is None:
+            return newest, None
+        if self.followable is not None:
+            f_stamp, f_plan = self.followable
+            if self._age_problem(f_stamp) is None and self.sim.check(f_plan) is None:
+                return f_plan, None
+        return None, why
+
+    def _age_problem(self, stamp_ns: int) -> str | None:
+        """Why a plan of this stamp may not be followed now (stamped ahead, stale), or None."""
+        age_ns = nanoseconds(stamp(self.sim.t)) - stamp_ns
+        if age_ns < 0:  # a stamp ahead of the clock would never go stale
+            return (f'newest plan stamped {-age_ns / 1e9:.3f} s ahead of the clock '
+                    f'(t = {self.sim.t:.3f} s)')
+        if age_ns > self.p.stale_after_s * 1e9:
+            return (f'stale: the newest plan is {age_ns / 1e9:.3f} s old (stale_after_s '
+                    f'{self.p.stale_after_s:g})')
+        return None
 
 
 def main(args: list[str] | None = None) -> int:

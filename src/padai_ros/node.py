@@ -168,13 +168,18 @@ MAX_PLAN_BYTES = 1_000_000
 
 def bounded(kind: type, take: Callable[[Any], None]) -> Callable[[bytes], None]:
     """A raw-bytes callback (`create_subscription(..., raw=True)`): refuse a message over
-    MAX_PLAN_BYTES (BadMessage) before decoding it as `kind`, else hand the decoded message to
-    `take`."""
+    MAX_PLAN_BYTES, or one that does not decode as `kind` (BadMessage, which `guarded` logs
+    throttled), else hand the decoded message to `take`."""
     def callback(data: bytes) -> None:
         if len(data) > MAX_PLAN_BYTES:
             raise BadMessage(f'{len(data)} bytes, more than the {MAX_PLAN_BYTES} a plan may '
                              'carry')
-        take(deserialize_message(data, kind))
+        try:
+            msg = deserialize_message(data, kind)
+        except RuntimeError as err:  # rclpy's RMWError: not a `kind` in CDR
+            raise BadMessage(f'{len(data)} bytes that do not decode as {kind.__name__} '
+                             f'({str(err).split(",")[0]})') from None
+        take(msg)
     return callback
 
 

@@ -1,6 +1,7 @@
 """The ROS nodes: lockstep equals in-process, bad input is dropped, stale input stops the ego,
 another stack can drive the ego with nav_msgs/Path."""
 
+import dataclasses
 import math
 from pathlib import Path as FilePath
 
@@ -363,6 +364,50 @@ def test_sim_node_in_real_time_does_not_follow_a_plan_stamped_ahead_or_stale():
     reasons = [s.refused for s in stack.statuses[1:]]
     assert all('ahead of the clock' in r or r.startswith('stale: ') or r in ('', 'no trajectory')
                for r in reasons), reasons
+
+
+def test_sim_node_in_real_time_follows_a_good_planner_through_a_flood_of_bad_plans():
+    """Real time: a planner publishes a good plan every step while another publisher floods
+    the topic (every 2 ms) with plans that may not be followed, each sent after the good one:
+    bytes that do not decode, a plan in frame 'odom', one that starts 30 m ahead of the ego,
+    one stamped ahead of the clock. The ego follows the good plans (before, the newest plan
+    was always a bad one and every step braked)."""
+    with NodeStack(nodes=('sim',), sim={'lockstep': False, 'rate_hz': 10.0}) as stack:
+        pub, ego_states = started_with_a_plan_publisher(stack)
+        flood = stack.probe.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.OBSERVER)
+        stack.spin_until(lambda: flood.get_subscription_count() > 0, 10.0, 'discovery')
+        sent = [0]
+
+        def good():
+            ego = convert.ego_state_from_msg(ego_states[-1])
+            pub.publish(convert.trajectory_msg(convert.stop_trajectory(ego, 0.5, horizon_s=10.0),
+                                               ego.t_s))
+
+        def bad():
+            ego = convert.ego_state_from_msg(ego_states[-1])
+            kind = sent[0] % 4
+            sent[0] += 1
+            if kind == 0:
+                flood.publish(b'\x00\x01\x00\x00' + bytes(range(40)))
+            elif kind == 1:
+                flood.publish(convert.trajectory_msg(convert.stop_trajectory(ego, 0.5), ego.t_s,
+                                                     'odom'))
+            elif kind == 2:
+                ahead = dataclasses.replace(ego, x_m=ego.x_m + 30.0 * math.cos(ego.yaw_rad),
+                                            y_m=ego.y_m + 30.0 * math.sin(ego.yaw_rad))
+                flood.publish(convert.trajectory_msg(convert.stop_trajectory(ahead, 0.5), ego.t_s))
+            else:
+                plan = convert.trajectory_msg(convert.stop_trajectory(ego, 0.5), ego.t_s)
+                plan.header.stamp = convert.stamp(ego.t_s + 0.05)
+                flood.publish(plan)
+
+        good()
+        stack.probe.create_timer(0.1, good)
+        stack.probe.create_timer(0.002, bad)
+        stack.spin_until(lambda: len(stack.statuses) >= 25, 20.0, '25 steps')
+    assert sent[0] > 300, sent[0]
+    refused = [s.refused for s in stack.statuses[5:25]]
+    assert sum(r == '' for r in refused) >= 18, refused
 
 
 def test_sim_node_in_real_time_brakes_without_a_trajectory():

@@ -125,7 +125,7 @@ class Simulator:
             raise RuntimeError('episode is over; call reset()')
         sc, dt = self.scenario, self.scenario.dt_s
         ego = self.ego
-        refused = missing if trajectory is None else self._check(trajectory)
+        refused = missing if trajectory is None else self.check(trajectory)
         self.traffic.step(dt, np.array([ego.x_m, ego.y_m, ego.yaw_rad]),
                           (sc.ego.length_m, sc.ego.width_m), ego.v_mps, ego.s_m)
         self.ego = self._move_ego(trajectory if refused is None else None)
@@ -137,11 +137,11 @@ class Simulator:
         obs = self._observe(refused)
         return StepResult(obs, self.outcome, self.reason, refused)
 
-    # -- internals -----------------------------------------------------------------------------
-    def _check(self, traj: Trajectory) -> str | None:
-        """`check_trajectory` of `traj` now. A trajectory followed step after step (a motion
-        primitive) has its shape checked once: while its arrays hold the same bytes as when it
-        passed, only the moment-dependent part (`check_timing`) runs again."""
+    def check(self, traj: Trajectory) -> str | None:
+        """Why `step` would refuse `traj` now (`check_trajectory`), or None. A trajectory
+        followed step after step (a motion primitive) has its shape checked once: while its
+        arrays hold the same bytes as the last one that passed, only the moment-dependent part
+        (`check_timing`) runs again."""
         ego, dt, limits = self.ego, self.scenario.dt_s, self.scenario.ego.limits
         ego_xy = np.array([ego.x_m, ego.y_m])
         reach = step_reach_m(ego.v_mps, dt, limits)
@@ -150,9 +150,11 @@ class Simulator:
         if self._shape_ok is not None and self._shape_ok == arrays:
             return check_timing(traj, self.t, dt, ego_xy, reach_m=reach)
         why = check_trajectory(traj, self.t, dt, ego_xy, limits, reach_m=reach)
-        self._shape_ok = arrays if why is None else None
+        if why is None:
+            self._shape_ok = arrays
         return why
 
+    # -- internals -----------------------------------------------------------------------------
     def _move_ego(self, traj: Trajectory | None) -> EgoState:
         ego, lim, dt = self.ego, self.scenario.ego.limits, self.scenario.dt_s
         path = self.road.route_path
