@@ -27,9 +27,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
+from std_msgs.msg import String
 
 from padai.world.road import build_road, RoadMap
 from padai.world.scenario import load_scenario, Scenario
+from padai_ros import qos, topics
 from padai_ros.convert import BadMessage, nanoseconds
 
 T = TypeVar('T')
@@ -215,11 +217,12 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
               errors: tuple[type[BaseException], ...] = (),
               until: Callable[[Node], Any] | None = None,
               close: Callable[[Node], str] | None = None) -> int:
-    """Initialise rclpy, make the node and spin it until shutdown (Ctrl-C, SIGTERM), or until
-    the future `until(node)` is done; then `close(node)` (its return value is logged) and
-    clean up. An error of a type in `errors` (a bad parameter, path or file) while the node is
-    made is one line on stderr, `<node>: <error>`, and exit status 1 (an error while it spins
-    keeps its traceback: that is a bug); other exits are 0."""
+    """Initialise rclpy, make the node, report it ready (`report_ready`) and spin it until
+    shutdown (Ctrl-C, SIGTERM), or until the future `until(node)` is done; then `close(node)`
+    (its return value is logged) and clean up. An error of a type in `errors` (a bad
+    parameter, path or file) while the node is made is one line on stderr, `<node>: <error>`,
+    and exit status 1 (an error while it spins keeps its traceback: that is a bug); other exits
+    are 0."""
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     try:
@@ -229,6 +232,7 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
             name = getattr(make, '__name__', 'node')
             print(f'{_snake(name)}: {err}', file=sys.stderr)
             return 1
+        report_ready(node)
         if until is None:
             rclpy.spin(node)
         else:
@@ -243,6 +247,13 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def report_ready(node: Node) -> None:
+    """Say on `topics.NODE_READY` (latched: a late subscriber gets it too) that `node` is
+    ready: made, with its model loaded and its topics created."""
+    node.create_publisher(String, topics.NODE_READY, qos.LATCHED).publish(
+        String(data=node.get_name()))
 
 
 def _snake(class_name: str) -> str:

@@ -3,9 +3,11 @@
 The stack description (its format, parser and variables) is `padai_ros.stack_file`; the
 shipped one is `padai_bringup/config/stack.yaml`.
 
-The stack is ready when every enabled node is in the graph, the reset service is available,
-and each of `connected_topics` has a publisher and a subscriber (for the topics the
-orchestrator itself subscribes to, its own subscription must be matched to a publisher).
+The stack is ready when every enabled node is in the graph, each of the project's nodes
+(`REPORTING_PACKAGES`) has reported ready on `topics.NODE_READY` (made, its model loaded), the
+reset service is available, and each of `connected_topics` has a publisher and a subscriber
+(for the topics the orchestrator itself subscribes to, its own subscription must be matched to
+a publisher).
 With a recorder (a node running `RECORD_MODULE`), it is also ready only once the recorder has
 matched every publisher of its topics that the orchestrator sees (`topics.RECORD_STATUS`), and
 after the last episode the orchestrator waits (up to `tail_wait_s`) until the recorder has stored
@@ -47,8 +49,8 @@ from padai.config import ConfigError
 from padai.shipped import models_dir, shipped_policy
 from padai_ros import topics
 from padai_ros.network import dds_environment, PROFILE_VARIABLES
-from padai_ros.stack_file import (DEFAULT_STACK, enabled, load_stack, process_spec, Settings,
-                                  variables_of)
+from padai_ros.stack_file import (DEFAULT_STACK, enabled, load_stack, NodeSpec, process_spec,
+                                  Settings, variables_of)
 from padai_ros.supervise import DomainLock, Interrupted, NodeCrashed, SignalFlag, Supervisor
 
 # What only the planner node publishes (not waited for when an outside node plans), and the
@@ -58,6 +60,13 @@ PLAN_TOPICS = (topics.TRAJECTORY, topics.EXTERNAL_PATH)
 # What the sim follows with the gate in front of the planner: waited for with --gate.
 GATE_TOPICS = (topics.GATED_TRAJECTORY,)
 RECORD_MODULE = 'padai_bringup.record_node'
+# Nodes run from these packages' modules report ready (`padai_ros.node.spin_node`); a node of
+# another origin in a stack file is waited for by its place in the graph and its topics only.
+REPORTING_PACKAGES = ('padai_sim', 'padai_planner', 'padai_bringup')
+
+
+def reports_ready(node: NodeSpec) -> bool:
+    return node.command[0] == '-m' and node.command[1].split('.')[0] in REPORTING_PACKAGES
 
 
 class StackError(RuntimeError):
@@ -99,6 +108,7 @@ class EpisodeRunner:
         from rclpy.signals import SignalHandlerOptions
 
         from diagnostic_msgs.msg import DiagnosticStatus
+        from std_msgs.msg import String
 
         from padai_msgs.msg import Decision, EgoState, EpisodeStatus, GateVerdict
         from padai_msgs.srv import ResetEpisode
@@ -128,6 +138,9 @@ class EpisodeRunner:
             self.node.create_subscription(GateVerdict, topics.GATE_VERDICT,
                                           self._keeper(topics.GATE_VERDICT, self.verdicts),
                                           qos.PROBE)
+        self.ready = set()  # the nodes that reported ready
+        self.node.create_subscription(String, topics.NODE_READY,
+                                      lambda msg: self.ready.add(msg.data), qos.OBSERVER)
         self.recorder = None  # the recorder's last DiagnosticStatus
         if self.recording:
             self.node.create_subscription(DiagnosticStatus, topics.RECORD_STATUS,
@@ -197,11 +210,13 @@ class EpisodeRunner:
                 raise StackError(f'{what()} (after {timeout_s:g} s)')
             self.executor.spin_once(timeout_sec=0.05)
 
-    def _missing(self, names: list[str]) -> list[str]:
+    def _missing(self, names: list[str], reporting: tuple[str, ...] = ()) -> list[str]:
         """What keeps the graph from being connected, one phrase each."""
         node = self.node
         graph = {name for name, ns in node.get_node_names_and_namespaces() if ns == '/'}
         out = [f'node {name} not in the graph' for name in names if name not in graph]
+        out += [f'node {name} has not reported ready on {topics.NODE_READY}'
+                for name in reporting if name in graph and name not in self.ready]
         if not self.reset.service_is_ready():
             out.append(f'service {topics.RESET_EPISODE} not available')
         if self.external and not any(node.count_publishers(t) for t in PLAN_TOPICS):
@@ -218,22 +233,24 @@ class EpisodeRunner:
             out += self._recorder_missing()
         return out
 
-    def wait_ready(self, names: list[str]) -> None:
-        """Block until the graph is connected (module docstring) and has stayed so `settle_s`.
+    def wait_ready(self, names: list[str], reporting: tuple[str, ...] = ()) -> None:
+        """Block until the graph is connected (module docstring), each node of `reporting` has
+        reported ready, and all has stayed so `settle_s`.
 
         StackError after `ready_timeout_s`.
         """
         since = [None]  # when the graph was last seen connected, after being seen not so
 
         def settled() -> bool:
-            if self._missing(names):
+            if self._missing(names, reporting):
                 since[0] = None
                 return False
             since[0] = since[0] or time.monotonic()
             return time.monotonic() - since[0] >= self.settings.settle_s
 
         self._spin_until(settled, self.settings.ready_timeout_s,
-                         lambda: 'stack not connected: ' + '; '.join(self._missing(names)))
+                         lambda: 'stack not connected: ' + '; '.join(self._missing(names,
+                                                                                   reporting)))
 
     def run_episode(self, scenario: str, index: int, mode: str, seed: int,
                     trigger_timing: bool = False) -> tuple[dict, list[float]]:
@@ -422,7 +439,8 @@ def up(args: argparse.Namespace) -> int:
             if args.external_planner is not None:
                 _say(f'waiting for the outside planner {args.external_planner!r}: a publisher '
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
-            runner.wait_ready([n.name for n in nodes])
+            runner.wait_ready([n.name for n in nodes],
+                              tuple(n.name for n in nodes if reports_ready(n)))
             _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
             for k, (index, mode, seed) in enumerate(jobs):
                 run, plan_times = runner.run_episode(args.scenario, index, mode, seed,

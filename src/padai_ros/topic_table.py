@@ -46,6 +46,8 @@ def endpoints(settle_s: float = 1.0) -> list[dict]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from padai_ros.node import report_ready
+
     with tempfile.TemporaryDirectory(prefix='padai-topics-') as tmp:
         context = rclpy.Context()
         rclpy.init(args=['--ros-args', '-p', 'viz:mode:=save', '-p', f'viz:path:={tmp}/t.rrd'],
@@ -54,6 +56,7 @@ def endpoints(settle_s: float = 1.0) -> list[dict]:
         try:
             for module, cls, _ in NODES:
                 nodes.append(getattr(importlib.import_module(module), cls)(context=context))
+                report_ready(nodes[-1])  # as `spin_node` does once a node is made
             executor = SingleThreadedExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)

@@ -36,5 +36,9 @@ GATE_MARKERS = '/padai/gate/markers'  # visualization_msgs/MarkerArray: gated pl
 GATE_CLOSED_PATH = '/padai/gate/closed_path'  # nothing publishes it: the sim's path input when
 # gated, so that no plan reaches the ego around the gate
 
+# Every node started through `padai_ros.node.spin_node` (all of the stack's), once it is made
+# (its model loaded, its topics created): its name. `padai stack up` waits for each one's.
+NODE_READY = '/padai/node_ready'  # std_msgs/String, transient local: one sample per node
+
 # Tools (bringup nodes)
 RECORD_STATUS = '/padai/record/status'  # diagnostic_msgs/DiagnosticStatus: matched, stored

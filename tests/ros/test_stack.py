@@ -573,3 +573,38 @@ def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
     # The episodes one after the other in the bag, not mixed by sim time restarting at 0.
     first = ros['runs'][0]['steps'] + 1
     assert seeds == [1001] * first + [1002] * (steps - first)
+
+
+def test_the_orchestrator_waits_for_every_project_node_to_report_ready():
+    """A node of the project's packages in the graph, with its service up, is not ready until
+    it has reported so on /padai/node_ready (once made: its model loaded); a late report is
+    still seen (latched)."""
+    from types import SimpleNamespace
+
+    import rclpy
+
+    from padai_msgs.srv import ResetEpisode
+    from padai_ros import topics
+    from padai_ros.node import report_ready
+    from padai_ros.stack import EpisodeRunner, StackError
+    from padai_ros.stack_file import Settings
+
+    domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    sim = rclpy.create_node('sim', context=context)
+    sim.create_service(ResetEpisode, topics.RESET_EPISODE, lambda request, response: response)
+    settings = Settings(ready_timeout_s=5.0, settle_s=0.1)
+    try:
+        with EpisodeRunner(domain, settings, SimpleNamespace(check=lambda: None),
+                           lambda: None) as runner:
+            runner.wait_ready(['sim'])  # in the graph, its service up: enough for other nodes
+            with pytest.raises(StackError, match='node sim has not reported ready on '
+                                                 '/padai/node_ready'):
+                runner.wait_ready(['sim'], ('sim',))
+            report_ready(sim)
+            runner.wait_ready(['sim'], ('sim',))
+            assert runner.ready == {'sim'}
+    finally:
+        sim.destroy_node()
+        rclpy.shutdown(context=context)
