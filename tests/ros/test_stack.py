@@ -608,3 +608,50 @@ def test_the_orchestrator_waits_for_every_project_node_to_report_ready():
     finally:
         sim.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_a_killed_stack_leaves_a_bag_of_its_episodes_in_order(tmp_path):
+    """SIGKILL of the orchestrator and of every node at once (the recorder cannot close its
+    bag) during the second episode: the bag opens with rosbags' AnyReader, holds every status
+    of the first episode and the sealed part of the next, in that order (before bag time was
+    wall time, sim time restarting at 0 put the second episode's messages before the first's,
+    and the unindexed file, read by scanning, was refused)."""
+    from rosbags.highlevel import AnyReader
+
+    from padai_ros import topics
+    from padai_ros.bag_io import build_typestore
+
+    bag = tmp_path / 'bag'
+    proc = stack_up('--scenario', 't_intersection', '--planner', 'constant_speed', '--seed', 7,
+                    '--episodes', 3, '--record', bag)
+    first_steps, lines = None, []
+    deadline = time.monotonic() + 180
+    while first_steps is None:
+        assert time.monotonic() < deadline, ''.join(lines)
+        line = proc.stderr.readline()
+        assert line or proc.poll() is None, ''.join(lines)
+        lines.append(line)
+        if found := re.search(r'episode 1/3: .* \((\d+) steps\)', line):
+            first_steps = int(found.group(1))
+    time.sleep(1.0)  # the second episode runs; the recorder seals every 0.5 s
+    everyone = [psutil.Process(proc.pid), *descendants(proc.pid)]
+    assert proc.poll() is None, 'the run ended before the kill'
+    for p in everyone:
+        p.kill()
+    proc.communicate(timeout=10)
+
+    typestore = build_typestore()
+    with AnyReader([bag], default_typestore=typestore) as reader:
+        statuses = [(t, reader.deserialize(data, c.msgtype)) for c, t, data in reader.messages(
+            [c for c in reader.connections if c.topic == topics.EPISODE_STATUS])]
+    times = [t for t, _ in statuses]
+    assert times == sorted(times)
+    seeds = [s.seed for _, s in statuses]
+    assert seeds[:first_steps + 1] == [7] * (first_steps + 1)
+    assert [s.step for _, s in statuses[:first_steps + 1]] == list(range(first_steps + 1))
+    later = statuses[first_steps + 1:]  # the second episode, maybe the start of the third
+    assert later and later[0][1].seed == 8 and seeds == sorted(seeds), seeds
+    for seed in set(seeds):
+        assert [s.step for _, s in statuses if s.seed == seed] == list(
+            range(seeds.count(seed))), seed
+    print(f'the killed bag holds {first_steps + 1} + {len(later)} statuses')
