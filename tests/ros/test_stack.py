@@ -655,3 +655,15 @@ def test_a_killed_stack_leaves_a_bag_of_its_episodes_in_order(tmp_path):
         assert [s.step for _, s in statuses if s.seed == seed] == list(
             range(seeds.count(seed))), seed
     print(f'the killed bag holds {first_steps + 1} + {len(later)} statuses')
+
+
+def test_the_fault_runs_stack_file_restarts_the_planner(tmp_path):
+    """`padai.tools.faults` runs the shipped stack with only the planner's restart policy
+    changed, and the file is a valid stack file."""
+    from padai.tools.faults import _stack_file
+
+    shipped, faulty = load_stack(DEFAULT_STACK), load_stack(_stack_file(tmp_path))
+    changed = [(a.name, a.restart, b.restart) for a, b in zip(shipped.nodes, faulty.nodes)
+               if a != b]
+    assert changed == [('planner', 'never', 'on-failure')]
+    assert shipped.settings == faulty.settings

@@ -2,7 +2,7 @@
 throughput, pinned to one core.
 
     padai bench [--episodes N] [--env-steps D] [--eval-episodes M] [--ros-ticks T]
-        [--padai-checkpoint PATH] [--train-steps S]
+        [--padai-checkpoint PATH] [--train-steps S] [--no-faults]
 
 Steps per second count `Simulator.step` only (ego update, traffic, collision and road checks,
 visibility and observation for every step); the constant-speed planner that feeds it is timed
@@ -15,7 +15,9 @@ Pad-AI planner's time per decision (observation, policy, primitive, safety check
 call, with `--padai-checkpoint`, else the shipped policies (untrained where none is shipped).
 Then the safety gate's time per tick (`padai.decision.gate`, in front of the constant-speed and
 EMP planners, the inner planner's time left out) in every scenario and the four-agent crossroad.
-And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks. Last,
+And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks, and
+three fault runs of it (`padai.tools.faults`: the planner killed, the orchestrator stopped,
+everything killed; `--no-faults` skips them). Last,
 `padai train`'s environment steps per second on every core (`--train-steps` per run).
 """
 
@@ -296,6 +298,10 @@ def run(args: argparse.Namespace) -> int:
     bench_gate(args.eval_episodes)
     if args.ros_ticks > 0:
         bench_ros_realtime(args.ros_ticks, cores)
+    if args.faults:
+        from padai.tools.faults import bench_faults
+
+        bench_faults(cores=cores)
     if args.train_steps > 0:
         bench_train(args.train_steps, cores)
     return 0

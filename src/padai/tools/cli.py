@@ -327,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='decisions per scenario of the learning-environment timing')
     p.add_argument('--ros-ticks', type=int, default=1000,
                    help='ticks of the ROS real-time latency run (0: skip it)')
+    p.add_argument('--no-faults', dest='faults', action='store_false',
+                   help='skip the fault runs of the real-time ROS stack (padai.tools.faults)')
     p.add_argument('--train-steps', type=int, default=3072,
                    help='environment steps of each `padai train` throughput run, on every '
                    'core, with 2 and with 1 torch thread (0: skip them)')
