@@ -7,3 +7,7 @@
     loop: false
     clock: true
     delay_s: 1.0
+    lockstep: false  # true: step by step, each once answer_topic answered the previous one
+    answer_topic: /padai/planning/trajectory
+    answer_type: padai_msgs/msg/Trajectory
+    answer_timeout_s: 10.0

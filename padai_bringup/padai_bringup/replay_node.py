@@ -1,6 +1,8 @@
 """replay_node: publish a bag's topics with their recorded timing, and /clock for sim time.
 
     python -m padai_bringup.replay_node --ros-args -p bag:=runs/bag1 -p rate:=2.0
+    python -m padai_bringup.replay_node --ros-args -p bag:=runs/bag1 -p lockstep:=true \
+        -p "topics:=[/padai/ego/state, ...]"    # step by step, as fast as the planner answers
 
 Exits when the bag has been played (never with loop:=true); 1 if the bag cannot be opened.
 """
@@ -23,8 +25,10 @@ class ReplayNode(Node):
         self.replayer = Replayer(self, self.params)
         for warning in self.replayer.warnings:
             self.get_logger().warning(warning)
+        pace = (f'in lockstep with {self.params.answer_topic}' if self.params.lockstep
+                else f'at rate {self.params.rate}')
         self.get_logger().info(
-            f'replaying {self.params.bag} at rate {self.params.rate}: '
+            f'replaying {self.params.bag} {pace}: '
             f'{", ".join(sorted(self.replayer.topics))}')
         self.replayer.start(delay_s=self.params.delay_s)
 
@@ -33,7 +37,9 @@ def main(args=None):
     """Replay until the bag ends or SIGINT/SIGTERM; 1 on a bad parameter or bag path."""
     def close(node):
         node.replayer.close()
-        return f'published {node.replayer.published} messages'
+        unanswered = (f', {node.replayer.unanswered} steps unanswered'
+                      if node.params.lockstep else '')
+        return f'published {node.replayer.published} messages{unanswered}'
 
     return spin_node(ReplayNode, args, errors=(BagError,), until=lambda node: node.replayer.done,
                      close=close)

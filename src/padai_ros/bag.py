@@ -15,6 +15,7 @@ from typing import Optional
 
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
@@ -30,6 +31,7 @@ from padai_ros.node import param
 DISCOVERY_PERIOD_S = 0.25  # how often the recorder looks for new topics in the graph [s]
 STATUS_PERIOD_S = 0.1  # how often the recorder publishes its status, when it changed [s]
 RECORD_QUEUE_DEPTH = 100  # subscription history: headroom while the writer seals
+_TRAJECTORY = topics.TRAJECTORY  # (ReplayParams has a field named `topics`)
 
 
 def _check_ranges(params) -> None:
@@ -76,8 +78,25 @@ class ReplayParams:
     delay_s: float = param(
         1.0, 'Wall time between creating the publishers and the first message, for '
         'subscribers to match [s].', range=(0.0, 60.0))
+    lockstep: bool = param(
+        False, "Step by step instead of the recorded timing (rate is ignored): publish a "
+        "step's messages (those with one header stamp), then wait for a message on "
+        "answer_topic stamped with that step before the next; a step whose EpisodeStatus "
+        "ends its episode is not waited for. Replay only the planner's inputs then.")
+    answer_topic: str = param(
+        _TRAJECTORY, 'lockstep: the topic whose message answers a step.')
+    answer_type: str = param(
+        'padai_msgs/msg/Trajectory', 'lockstep: the type of answer_topic (pkg/msg/Type; it '
+        'needs a header).')
+    answer_timeout_s: float = param(
+        10.0, 'lockstep: wall time to wait for an answer before the next step (a warning '
+        'says so) [s].', range=(0.01, 600.0))
 
     __post_init__ = _check_ranges
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
 
 
 def recorder_status(status) -> tuple[dict, dict]:
@@ -310,6 +329,14 @@ class Replayer:
         self._next = next(self._messages, None)
         self._last_clock_ns = -1
         self.published = 0
+        self.unanswered = 0  # lockstep: steps whose answer did not come in time
+        self._lockstep_running = False  # done only once the last step was answered
+        self._logger = node.get_logger()
+        self._answered: set[int] = set()  # lockstep: answer stamps [ns] since the step began
+        self._answer = threading.Condition()
+        if params.lockstep:
+            node.create_subscription(message_class(params.answer_type), params.answer_topic,
+                                     self._on_answer, qos.PROBE)
         self.done = Future()
         self._finished = threading.Event()
         self._stop = threading.Event()
@@ -337,7 +364,7 @@ class Replayer:
         self._publishers[message.topic].publish(message.data)
         self.published += 1
         self._next = next(self._messages, None)
-        if self._next is None:
+        if self._next is None and not self._lockstep_running:
             self._finish()
         return message
 
@@ -363,8 +390,16 @@ class Replayer:
         self._messages.close()
         self._reader.close()
 
+    def _on_answer(self, msg) -> None:
+        with self._answer:
+            self._answered.add(_stamp_ns(msg))
+            self._answer.notify_all()
+
     def _run(self, delay_s: float) -> None:
         if self._stop.wait(delay_s):
+            return
+        if self._params.lockstep:
+            self._run_lockstep()
             return
         anchor = None  # (wall time [s], bag time [ns]) of the first message of this pass
         while self._next is not None and not self._stop.is_set():
@@ -375,6 +410,38 @@ class Replayer:
             if self._stop.wait(max(0.0, due - time.monotonic())):
                 return
             self.publish_next()
+
+    def _run_lockstep(self) -> None:
+        """Publish step after step, each once the previous one was answered (ReplayParams)."""
+        self._lockstep_running = True
+        classes = {c.msgtype: message_class(c.msgtype) for c in self._connections}
+        step, over = None, False  # the step being published [ns], and whether it ends its episode
+        while self._next is not None and not self._stop.is_set():
+            msg = deserialize_message(self._next.data, classes[self._next.msgtype])
+            stamp = _stamp_ns(msg) if hasattr(msg, 'header') else None
+            if stamp is not None and stamp != step:
+                if step is not None and not over:
+                    self._wait_for_answer(step)
+                with self._answer:
+                    self._answered.clear()
+                step, over = stamp, False
+            if self._next.topic == topics.EPISODE_STATUS:
+                over = msg.outcome != msg.RUNNING
+            self.publish_next()
+        if step is not None and not over and not self._stop.is_set():
+            self._wait_for_answer(step)
+        self._finish()
+
+    def _wait_for_answer(self, step_ns: int) -> None:
+        with self._answer:
+            answered = self._answer.wait_for(
+                lambda: step_ns in self._answered or self._stop.is_set(),
+                self._params.answer_timeout_s)
+        if not answered:
+            self.unanswered += 1
+            self._logger.warning(f'no answer on {self._params.answer_topic} for the step at '
+                                 f'{step_ns / 1e9:.3f} s within {self._params.answer_timeout_s}'
+                                 ' s (answer_timeout_s); going on')
 
     def _iterate(self):
         while True:

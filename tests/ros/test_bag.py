@@ -549,3 +549,37 @@ def test_open_loop_replay_makes_the_live_decisions(ros, tmp_path, planner, scena
     assert len(live) == steps - 1 > 10
     assert [decision_key(d) for d in open_loop] == [decision_key(d) for d in live]
     assert [decision_key(d) for d in in_bag] == [decision_key(d) for d in live]
+
+
+def test_lockstep_replay_makes_the_live_decisions(ros, tmp_path):
+    """`ReplayParams(lockstep=True)` (the replay node's `lockstep:=true`) replays the world of a
+    recorded run into the planner nodes step by step, each step once the planner's trajectory
+    for the previous one came: the open-loop decisions equal the live ones, none lost, without
+    the test pacing the replay (a wall-clock replay at rate 0.5 lost 10 of 54 decisions)."""
+    import rclpy
+    from harness import NodeStack
+
+    bag_path = tmp_path / 'live'
+    live = record_live_run(ros, bag_path, 'emp', 'crossroad', 'both', 1000)
+    world, _ = world_topics()
+    with NodeStack('emp', nodes=('visibility', 'prediction', 'planner')) as stack:
+        node = rclpy.create_node('replayer', context=stack.context)
+        stack.executor.add_node(node)
+        replayer = ros.bag.Replayer(node, ros.bag.ReplayParams(
+            bag=str(bag_path), topics=world, lockstep=True, answer_timeout_s=10.0))
+        try:
+            spin_until_matched(stack, [node], world)
+            stack.spin_until(lambda: node.count_publishers(ros.topics.TRAJECTORY) >= 1, 10.0,
+                             'the planner')
+            started = time.monotonic()
+            replayer.start()
+            stack.spin_until(replayer.done.done, 120.0, 'the end of the replay')
+            stack.spin_until(lambda: len(stack.decisions) >= len(live), 5.0, 'the last decision')
+            took = time.monotonic() - started
+        finally:
+            replayer.close()
+            stack.executor.remove_node(node)
+            node.destroy_node()
+    assert replayer.unanswered == 0
+    assert [decision_key(d) for d in stack.decisions] == [decision_key(d) for d in live]
+    print(f'lockstep replay of {len(live)} steps in {took:.1f} s')
