@@ -1,7 +1,7 @@
 # The Pad-AI stack as `padai stack up` starts it (format: padai_ros/stack.py's docstring).
 # ${...} are the run's variables, from the command line: scenario, mode, seed, planner,
 # checkpoint, lockstep, rerun, rerun_path, record, external_planner, gate, gated_trajectory,
-# gate_closed_path, python. A parameter that is exactly an unset variable (no --mode, no
+# gate_closed_path, gate_closed_autoware, python. A parameter that is exactly an unset variable (no --mode, no
 # --checkpoint) is not passed, so the node's own default holds; nor is a remapping to one.
 
 orchestrator:
@@ -30,11 +30,13 @@ nodes:
       mode: ${mode}
       seed: ${seed}
       lockstep: ${lockstep}
-    # With --gate the sim follows the gate's output only (the path command goes to a topic
-    # nobody publishes); without, these variables are unset and nothing is remapped.
+    # With --gate the sim follows the gate's output only (the path command and the Autoware
+    # input go to topics nobody publishes); without, these variables are unset and nothing is
+    # remapped.
     remappings:
       /padai/planning/trajectory: ${gated_trajectory}
       /padai/ego/path_command: ${gate_closed_path}
+      /padai/ego/autoware_trajectory: ${gate_closed_autoware}
   - name: visibility
     module: padai_planner.visibility_node
     parameters:

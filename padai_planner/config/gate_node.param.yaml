@@ -15,3 +15,6 @@
     contact_horizon_s: 3.0
     # frame of the plans taken and of the outputs
     frame_id: 'map'
+    # take Autoware's autoware_planning_msgs/Trajectory on /padai/ego/autoware_trajectory too: 'auto'
+    # (where that package is importable), 'required' (it must be), 'disabled'
+    autoware: 'auto'

@@ -4,7 +4,8 @@
     padai stack up --scenario overtake --planner emp --gate        # in front of a stack planner
 
 Takes another planner's plans (`padai_msgs/Trajectory` on the planner's trajectory topic,
-`nav_msgs/Path` with per-pose stamps on the path command topic, as the sim takes them) and, for
+`nav_msgs/Path` with per-pose stamps on the path command topic, Autoware's Trajectory where it
+is importable, as the sim takes them) and, for
 every simulation step whose ego state, visible region, observed agents and episode status (and,
 with `predictions:=topic`, the prediction node's predictions) have arrived, publishes on the
 gated trajectory topic either that plan (checked: followable, and RSS-safe against the predicted
@@ -27,7 +28,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from nav_msgs.msg import Path
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
@@ -40,10 +40,11 @@ from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import (BadMessage, ego_state_from_msg, line_strips, nanoseconds,
                                observed_agents_from_msg, predictions_from_msg, seconds, stamp,
-                               trajectory_from_msg, trajectory_from_path, trajectory_msg,
+                               trajectory_msg,
                                visible_region_from_msg)
-from padai_ros.node import (bounded, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node, StepInputs, subscribe_steps)
+from padai_ros.node import (bounded, declare_parameters, frame_problem, guarded, param,
+                            plan_inputs, scenario_and_road, spin_node, StepInputs,
+                            subscribe_steps)
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,9 @@ class GateParams:
                                      'braking cannot restore RSS and would touch an agent '
                                      'within this, and the plan would not [s]', range=(0.1, 10.0))
     frame_id: str = param('map', 'frame of the plans taken and of the outputs')
+    autoware: str = param('auto', "take Autoware's autoware_planning_msgs/Trajectory on "
+                          f"{topics.AUTOWARE_TRAJECTORY} too: 'auto' (where that package is "
+                          "importable), 'required', 'disabled'")
 
 
 @dataclass(frozen=True)
@@ -98,23 +102,20 @@ class GateNode(Node):
         if self.given is not None:
             subs.append(('predictions', pm.PredictionArray, topics.PREDICTIONS))
         subscribe_steps(self, self.inputs, subs, self.on_step, qos.STEP)
-        for topic, kind, decode in ((topics.TRAJECTORY, pm.Trajectory, trajectory_from_msg),
-                                    (topics.EXTERNAL_PATH, Path, trajectory_from_path)):
+        inputs = plan_inputs(self.p.autoware)
+        for topic, kind, decode in inputs:
             self.create_subscription(kind, topic, guarded(self, topic, bounded(
                 kind, self._plan_taker(topic, decode))), qos.COMMAND, raw=True)
         stepping = 'lockstep' if self.p.lockstep else 'real time'
-        self.get_logger().info(f'gating {topics.TRAJECTORY} and {topics.EXTERNAL_PATH} onto '
+        self.get_logger().info(f'gating {", ".join(t for t, _, _ in inputs)} onto '
                                f'{topics.GATED_TRAJECTORY} ({stepping})')
 
     def _plan_taker(self, topic: str, decode):
         def take(msg) -> None:
             ns = nanoseconds(msg.header.stamp)
-            frames = [msg.header.frame_id] + [
-                p.header.frame_id for p in getattr(msg, 'poses', ()) if p.header.frame_id]
-            wrong = next((f for f in frames if f != self.p.frame_id), None)
+            wrong = frame_problem(msg, self.p.frame_id)
             if wrong is not None:
-                plan = Plan(ns, None, f'plan in frame {wrong!r}, expected {self.p.frame_id!r}',
-                            topic)
+                plan = Plan(ns, None, f'plan with {wrong}', topic)
             else:
                 try:
                     plan = Plan(ns, decode(msg), None, topic)

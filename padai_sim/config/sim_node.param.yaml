@@ -21,3 +21,6 @@
     stale_after_s: 0.3
     # frame of every pose
     frame_id: 'map'
+    # follow Autoware's autoware_planning_msgs/Trajectory on /padai/ego/autoware_trajectory too:
+    # 'auto' (where that package is importable), 'required' (it must be), 'disabled'
+    autoware: 'auto'

@@ -3,11 +3,12 @@
     python -m padai_sim.sim_node --ros-args -p scenario:=crossroad -p lockstep:=true
 
 Publishes, for every simulation step (all stamped with the step's simulation time): /clock,
-the ego state, the ground-truth agents, the vehicles' footprints (dynamic occluders) and the
-episode status; once per episode the lane map and the buildings (latched). Follows the ego
-trajectory of any publisher: `padai_msgs/Trajectory` on `trajectory` or `nav_msgs/Path` with
-per-pose stamps on `path` (see `padai_ros.topics`; remap either). `reset_episode` starts an
-episode (scenario, mode, seed), as does `autostart` at start-up.
+the ego state (also as `nav_msgs/Odometry`), the ground-truth agents, the vehicles' footprints
+(dynamic occluders) and the episode status; once per episode the lane map and the buildings
+(latched). Follows the ego trajectory of any publisher: `padai_msgs/Trajectory`, `nav_msgs/Path`
+with per-pose stamps, or Autoware's `autoware_planning_msgs/Trajectory` where that package is
+importable (`autoware`), each on its topic (see `padai_ros.topics`; remap any).
+`reset_episode` starts an episode (scenario, mode, seed), as does `autostart` at start-up.
 
 Lockstep (default): after publishing step k the sim waits for a trajectory stamped with step k's
 time, then advances; so a ROS run makes the same decisions as an in-process run. If none comes
@@ -27,11 +28,12 @@ refused step says why in `EpisodeStatus.refused` (the simulator's check, 'stale:
 
 from __future__ import annotations
 
+import math
 import time
 import traceback
 from dataclasses import dataclass
 
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -43,10 +45,9 @@ from padai_msgs import msg as pm
 from padai_msgs.srv import ResetEpisode
 from padai_ros import qos, topics
 from padai_ros.convert import (agents_msg, ego_state_msg, lane_map_msg, nanoseconds,
-                               occluders_msg, OUTCOME_CODES, stamp, trajectory_from_msg,
-                               trajectory_from_path)
-from padai_ros.node import (bounded, declare_parameters, guarded, param, scenario_and_road,
-                            spin_node)
+                               occluders_msg, odometry_msg, OUTCOME_CODES, stamp)
+from padai_ros.node import (bounded, declare_parameters, frame_problem, guarded, param,
+                            plan_inputs, scenario_and_road, spin_node)
 
 REFUSAL_LOG_PERIOD_S = 1.0  # a warning about refused steps at most this often [s of wall time]
 
@@ -64,6 +65,9 @@ class SimParams:
     stale_after_s: float = param(0.3, 'real time: a trajectory older than this (sim time) is '
                                  'not followed; the ego brakes in lane [s]')
     frame_id: str = param('map', 'frame of every pose')
+    autoware: str = param('auto', "follow Autoware's autoware_planning_msgs/Trajectory on "
+                          f"{topics.AUTOWARE_TRAJECTORY} too: 'auto' (where that package is "
+                          "importable), 'required', 'disabled'")
 
 
 class SimNode(Node):
@@ -86,10 +90,12 @@ class SimNode(Node):
         self.pub_agents = pub(pm.AgentArray, topics.AGENTS, qos.STEP)
         self.pub_ego = pub(pm.EgoState, topics.EGO_STATE, qos.STEP)
         self.pub_status = pub(pm.EpisodeStatus, topics.EPISODE_STATUS, qos.STEP)
-        for topic, kind, take in ((topics.TRAJECTORY, pm.Trajectory, self.on_trajectory),
-                                  (topics.EXTERNAL_PATH, Path, self.on_path)):
-            self.create_subscription(kind, topic, guarded(self, topic, bounded(kind, take)),
-                                     qos.COMMAND, raw=True)
+        self.pub_odometry = pub(Odometry, topics.EGO_ODOMETRY, qos.STEP)
+        self.last_yaw: float | None = None  # the previous step's, for the odometry's yaw rate
+        inputs = plan_inputs(self.p.autoware)
+        for topic, kind, decode in inputs:
+            self.create_subscription(kind, topic, guarded(self, topic, bounded(
+                kind, self._plan_taker(topic, decode))), qos.COMMAND, raw=True)
         self.create_service(ResetEpisode, topics.RESET_EPISODE, self.on_reset)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.p.lockstep:
@@ -98,6 +104,7 @@ class SimNode(Node):
             self.create_timer(1.0 / self.p.rate_hz, self.tick, clock=wall)
         if self.p.autostart:
             self.start(self.p.scenario, self.p.mode or None, self.p.seed)
+        self.get_logger().info(f'following {", ".join(t for t, _, _ in inputs)}')
 
     # -- episodes ------------------------------------------------------------------------------
     def start(self, scenario: str, mode: str | None, seed: int) -> None:
@@ -159,6 +166,11 @@ class SimNode(Node):
         world = sim.world()
         sc = sim.scenario
         self.pub_ego.publish(ego_state_msg(sim.ego, sc.ego.length_m, sc.ego.width_m, f))
+        yaw = sim.ego.yaw_rad
+        rate = 0.0 if self.last_yaw is None or sim.step_index == 0 else (
+            math.remainder(yaw - self.last_yaw, math.tau) / sc.dt_s)
+        self.last_yaw = yaw
+        self.pub_odometry.publish(odometry_msg(sim.ego, rate, f))
         self.pub_agents.publish(agents_msg(t, world, f))
         self.pub_dynamic.publish(occluders_msg(t, world.footprints, world.ids.tolist(),
                                                pm.Occluder.DYNAMIC_VEHICLE, f))
@@ -172,21 +184,13 @@ class SimNode(Node):
         self.waiting_since = time.monotonic()
 
     # -- the ego's command ---------------------------------------------------------------------
-    def on_trajectory(self, msg: pm.Trajectory) -> None:
-        why = self._frame_problem(topics.TRAJECTORY, msg.header.frame_id)
-        self.take(nanoseconds(msg.header.stamp), None if why else trajectory_from_msg(msg), why)
-
-    def on_path(self, msg: Path) -> None:
-        why = self._frame_problem(topics.EXTERNAL_PATH, msg.header.frame_id) or next(
-            (self._frame_problem(f'{topics.EXTERNAL_PATH} poses[{k}]', p.header.frame_id)
-             for k, p in enumerate(msg.poses)
-             if p.header.frame_id and p.header.frame_id != self.p.frame_id), None)
-        self.take(nanoseconds(msg.header.stamp), None if why else trajectory_from_path(msg), why)
-
-    def _frame_problem(self, where: str, frame_id: str) -> str | None:
-        if frame_id == self.p.frame_id:
-            return None
-        return f'{where}: frame_id {frame_id!r}, expected {self.p.frame_id!r}'
+    def _plan_taker(self, topic: str, decode):
+        """The callback of a plan topic: the decoded plan, or why it may not be followed."""
+        def take(msg) -> None:
+            why = frame_problem(msg, self.p.frame_id)
+            self.take(nanoseconds(msg.header.stamp), None if why else decode(msg),
+                      why and f'{topic}: {why}')
+        return take
 
     def take(self, stamp_ns: int, traj: Trajectory | None, why: str | None = None) -> None:
         """Keep the newest plan (or why it may not be followed); in lockstep, answer the

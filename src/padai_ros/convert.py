@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
 from padai.decision.trajectory import stopping_trajectory, Trajectory
@@ -383,6 +383,34 @@ def trajectory_from_path(m: Path) -> Trajectory:
     v = np.append(v_seg, v_seg[-1])
     a = np.append(np.diff(v) / dt, 0.0)
     return Trajectory(t, xyz[:, 0], xyz[:, 1], xyz[:, 2], v, a)
+
+
+AUTOWARE_TRAJECTORY_TYPE = 'autoware_planning_msgs/msg/Trajectory'
+
+
+def autoware_trajectory_class(required: bool = False) -> type | None:
+    """Autoware's Trajectory message class, imported only now; None when its package is not
+    importable, or ValueError naming what to source if `required`. Its points have the field
+    names of `padai_msgs/TrajectoryPoint` (float32 scalars), so `trajectory_from_msg` reads it."""
+    try:
+        from autoware_planning_msgs.msg import Trajectory as AutowareTrajectory
+    except ImportError as err:
+        if required:
+            raise ValueError(f'{AUTOWARE_TRAJECTORY_TYPE} is not importable ({err}); source '
+                             'the workspace that builds autoware_planning_msgs') from None
+        return None
+    return AutowareTrajectory
+
+
+def odometry_msg(ego: EgoState, yaw_rate_rps: float, frame_id: str = 'map',
+                 child_frame_id: str = 'base_link') -> Odometry:
+    """The ego state as nav_msgs/Odometry: pose in `frame_id`, twist in the ego's frame
+    (forward speed, yaw rate); covariances unknown (zero)."""
+    m = Odometry(child_frame_id=child_frame_id)
+    m.header.stamp, m.header.frame_id = stamp(ego.t_s), frame_id
+    m.pose.pose = pose(ego.x_m, ego.y_m, ego.yaw_rad)
+    m.twist.twist.linear.x, m.twist.twist.angular.z = float(ego.v_mps), float(yaw_rate_rps)
+    return m
 
 
 def stop_trajectory(ego: EgoState, decel_mps2: float, dt_s: float = 0.1,

@@ -26,13 +26,16 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from nav_msgs.msg import Path
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from padai.world.road import build_road, RoadMap
 from padai.world.scenario import load_scenario, Scenario
 from padai_ros import qos, topics
-from padai_ros.convert import BadMessage, nanoseconds
+from padai_msgs import msg as pm
+from padai_ros.convert import (autoware_trajectory_class, BadMessage, nanoseconds,
+                               trajectory_from_msg, trajectory_from_path)
 
 T = TypeVar('T')
 
@@ -183,6 +186,32 @@ def bounded(kind: type, take: Callable[[Any], None]) -> Callable[[bytes], None]:
                              f'({str(err).split(",")[0]})') from None
         take(msg)
     return callback
+
+
+AUTOWARE_CHOICES = ('auto', 'required', 'disabled')  # not on/off: YAML reads them as bools
+
+
+def plan_inputs(autoware: str) -> list[tuple[str, type, Callable[[Any], Any]]]:
+    """The topics a plan may come on, as the sim and the gate take them: (topic, message type,
+    decoder to a Trajectory). Autoware's Trajectory is one of them with `autoware` 'required'
+    (its package must be importable), or 'auto' where it is."""
+    if autoware not in AUTOWARE_CHOICES:
+        raise ValueError(f'autoware: expected one of {", ".join(AUTOWARE_CHOICES)}, got '
+                         f'{autoware!r}')
+    out = [(topics.TRAJECTORY, pm.Trajectory, trajectory_from_msg),
+           (topics.EXTERNAL_PATH, Path, trajectory_from_path)]
+    kind = None if autoware == 'disabled' else autoware_trajectory_class(autoware == 'required')
+    if kind is not None:
+        out.append((topics.AUTOWARE_TRAJECTORY, kind, trajectory_from_msg))
+    return out
+
+
+def frame_problem(msg: Any, frame_id: str) -> str | None:
+    """Why a plan message is not in `frame_id` (its header's, or a Path pose's where set)."""
+    frames = [msg.header.frame_id] + [p.header.frame_id for p in getattr(msg, 'poses', ())
+                                      if p.header.frame_id]
+    wrong = next((f for f in frames if f != frame_id), None)
+    return None if wrong is None else f'frame_id {wrong!r}, expected {frame_id!r}'
 
 
 def subscribe_steps(node: Node, inputs: StepInputs,

@@ -21,8 +21,9 @@ The stack description (YAML; the shipped one is `padai_bringup/config/stack.yaml
 `${name}` takes a variable of the run (`VARIABLES`, from the command line). A parameter that is
 exactly one variable keeps its type and is left out (the node's default holds) when the
 variable is not set; inside a longer string an unset variable reads as ''. A remapping to
-exactly one variable is left out when the variable is not set (`gated_trajectory` and
-`gate_closed_path` are the gate's topics with --gate, unset without). Each node gets its
+exactly one variable is left out when the variable is not set (`gated_trajectory`,
+`gate_closed_path` and `gate_closed_autoware` are the gate's topics with --gate, unset
+without). Each node gets its
 parameters in a params file of its own (`/**: ros__parameters:`), so types survive exactly.
 
 ROS-free: reading and checking a stack file needs neither rclpy nor the generated messages.
@@ -49,7 +50,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_STACK = REPO_ROOT / 'padai_bringup' / 'config' / 'stack.yaml'
 VARIABLES = ('scenario', 'mode', 'seed', 'planner', 'checkpoint', 'lockstep', 'rerun',
              'rerun_path', 'record', 'external_planner', 'gate', 'gated_trajectory',
-             'gate_closed_path', 'python')
+             'gate_closed_path', 'gate_closed_autoware', 'python')
 RESTART = ('never', 'on-failure')
 _NODE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 _WHOLE_VARIABLE = re.compile(r'\$\{(\w+)\}$')
@@ -238,4 +239,5 @@ def variables_of(args: argparse.Namespace) -> dict[str, Any]:
             'gate': True if args.gate else None,
             'gated_trajectory': topics.GATED_TRAJECTORY if args.gate else None,
             'gate_closed_path': topics.GATE_CLOSED_PATH if args.gate else None,
+            'gate_closed_autoware': topics.GATE_CLOSED_AUTOWARE if args.gate else None,
             'python': sys.executable}

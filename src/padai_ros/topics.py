@@ -28,13 +28,17 @@ PATH = '/padai/planning/path'  # nav_msgs/Path: the same trajectory, poses stamp
 DECISION = '/padai/planning/decision'  # padai_msgs/Decision
 MARKERS = '/padai/planning/markers'  # visualization_msgs/MarkerArray, for RViz users
 EXTERNAL_PATH = '/padai/ego/path_command'  # nav_msgs/Path from another stack: the sim follows it
+# autoware_planning_msgs/Trajectory from an Autoware stack, where that package is importable
+AUTOWARE_TRAJECTORY = '/padai/ego/autoware_trajectory'
+EGO_ODOMETRY = '/padai/ego/odometry'  # nav_msgs/Odometry: the ego state for stacks that want it
 
 # Safety gate (gate node, `padai stack up --gate`): between any planner and the sim
 GATED_TRAJECTORY = '/padai/gate/trajectory'  # padai_msgs/Trajectory: the sim's input when gated
 GATE_VERDICT = '/padai/gate/verdict'  # padai_msgs/GateVerdict, one per step
 GATE_MARKERS = '/padai/gate/markers'  # visualization_msgs/MarkerArray: gated plan, replacement
 GATE_CLOSED_PATH = '/padai/gate/closed_path'  # nothing publishes it: the sim's path input when
-# gated, so that no plan reaches the ego around the gate
+# gated, so that no plan reaches the ego around the gate; the same for its Autoware input
+GATE_CLOSED_AUTOWARE = '/padai/gate/closed_autoware_trajectory'
 
 # Every node started through `padai_ros.node.spin_node` (all of the stack's), once it is made
 # (its model loaded, its topics created): its name. `padai stack up` waits for each one's.

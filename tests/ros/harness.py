@@ -47,7 +47,9 @@ class NodeStack:
         self.executor = SingleThreadedExecutor(context=self.context)
         gated = 'gate' in nodes
         remap = ['--ros-args', '-r', f'{topics.TRAJECTORY}:={topics.GATED_TRAJECTORY}',
-                 '-r', f'{topics.EXTERNAL_PATH}:={topics.GATE_CLOSED_PATH}'] if gated else []
+                 '-r', f'{topics.EXTERNAL_PATH}:={topics.GATE_CLOSED_PATH}',
+                 '-r', f'{topics.AUTOWARE_TRAJECTORY}:={topics.GATE_CLOSED_AUTOWARE}'
+                 ] if gated else []
         make = {'sim': lambda: SimNode(context=self.context, cli_args=remap,
                                        parameter_overrides=params(**(sim or {}))),
                 'gate': lambda: GateNode(context=self.context,

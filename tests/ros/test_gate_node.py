@@ -69,7 +69,7 @@ def test_a_malformed_or_foreign_plan_is_replaced_with_the_reason():
         stack.spin_until(lambda: len(stack.verdicts) >= 2, 5.0, 'the verdicts')
     first, second = stack.verdicts[:2]
     assert not first.passed and first.reason.startswith('malformed plan: ')
-    assert not second.passed and "frame 'odom'" in second.reason
+    assert not second.passed and "frame_id 'odom'" in second.reason
     assert first.plan_topic == topics.TRAJECTORY and not first.rss_checked
     assert [s.refused for s in stack.statuses[1:3]] == ['', '']
     assert egos[2].speed_mps < egos[1].speed_mps < egos[0].speed_mps
