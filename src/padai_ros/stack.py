@@ -138,9 +138,10 @@ class EpisodeRunner:
             self.node.create_subscription(GateVerdict, topics.GATE_VERDICT,
                                           self._keeper(topics.GATE_VERDICT, self.verdicts),
                                           qos.PROBE)
-        self.ready = set()  # the nodes that reported ready
-        self.node.create_subscription(String, topics.NODE_READY,
-                                      lambda msg: self.ready.add(msg.data), qos.OBSERVER)
+        self.ready = {}  # node name -> when it reported ready (time.monotonic())
+        self.node.create_subscription(
+            String, topics.NODE_READY,
+            lambda msg: self.ready.setdefault(msg.data, time.monotonic()), qos.OBSERVER)
         self.recorder = None  # the recorder's last DiagnosticStatus
         if self.recording:
             self.node.create_subscription(DiagnosticStatus, topics.RECORD_STATUS,
@@ -420,7 +421,7 @@ def up(args: argparse.Namespace) -> int:
             os.environ[name] = env[name]
     supervisor = Supervisor(run_dir, env, () if lock.fd is None else (lock.fd,), _say)
     signals = SignalFlag()
-    status, t0 = 1, time.perf_counter()
+    status, t0, started = 1, time.perf_counter(), time.monotonic()
     runs, times, stopped = [], [], ''  # the finished episodes, and why the run stopped early
     _say(f'ROS_DOMAIN_ID={lock.domain_id}, {len(nodes)} nodes '
          f'({", ".join(n.name for n in nodes)}), logs in {run_dir}')
@@ -441,7 +442,9 @@ def up(args: argparse.Namespace) -> int:
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
             runner.wait_ready([n.name for n in nodes],
                               tuple(n.name for n in nodes if reports_ready(n)))
-            _say(f'graph connected after {time.perf_counter() - t0:.1f} s')
+            ready = sorted(runner.ready.items(), key=lambda item: item[1])
+            _say(f'graph connected after {time.perf_counter() - t0:.1f} s (nodes ready after '
+                 + ', '.join(f'{name} {at - started:.1f} s' for name, at in ready) + ')')
             for k, (index, mode, seed) in enumerate(jobs):
                 run, plan_times = runner.run_episode(args.scenario, index, mode, seed,
                                                     scenario.timing == 'trigger')

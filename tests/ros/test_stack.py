@@ -604,7 +604,7 @@ def test_the_orchestrator_waits_for_every_project_node_to_report_ready():
                 runner.wait_ready(['sim'], ('sim',))
             report_ready(sim)
             runner.wait_ready(['sim'], ('sim',))
-            assert runner.ready == {'sim'}
+            assert set(runner.ready) == {'sim'}
     finally:
         sim.destroy_node()
         rclpy.shutdown(context=context)

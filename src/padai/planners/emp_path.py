@@ -13,12 +13,15 @@ d(s) every `path_fit_step_m` inside that corridor gives the smooth path.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from padai.planners.emp_qp import box_qp
 from padai.planners.emp_tracks import arrival_time, Tracks
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 
 @dataclass(frozen=True)
@@ -27,7 +30,7 @@ class SlPath:
 
     s_rel: np.ndarray  # [n]
     d: np.ndarray  # [n]
-    spline: CubicSpline  # d(s_rel); held constant beyond the last sample
+    spline: 'CubicSpline'  # d(s_rel); held constant beyond the last sample
 
     def at(self, s_rel: np.ndarray, derivative: int = 0) -> np.ndarray:
         """d (or its derivative in s) at s_rel [m]; beyond the end the last value is held."""
@@ -163,6 +166,10 @@ def plan_path(d0: float, p0: float, q0: float, v0: float, lateral_range: tuple[f
         coeffs = _quintic_rows(d0, p0, q0, end, p.lookahead_min_m)
         ahead = np.minimum(s_rel, p.lookahead_min_m)[:, None] ** np.arange(6) @ coeffs
         z = np.concatenate([z[:2], np.where(s_rel < p.lookahead_min_m, ahead, end)])
+    # Imported here: scipy.interpolate takes ~0.9 s to import, which every node that imports
+    # the planner registry (planner, prediction, gate) paid at start-up for EMP alone.
+    from scipy.interpolate import CubicSpline
+
     return SlPath(s_rel, z[2:], CubicSpline(np.concatenate([[-2.0 * h, -h], s_rel]), z))
 
 

@@ -7,7 +7,6 @@ QP (a dozen variables, a few hundred linear inequalities).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solveh_banded
 
 
 def _band_of(hess: np.ndarray, bandwidth: int) -> np.ndarray:
@@ -34,6 +33,8 @@ def _solve_held(hess, band, g, x, held):
     for k in range(u + 1):
         gap = free[k:] - free[:len(free) - k]
         ab[u - k, k:] = np.where(gap <= u, band[u - np.minimum(gap, u), free[k:]], 0.0)
+    from scipy.linalg import solveh_banded  # here: scipy's import costs every node ~0.6 s
+
     out[free] = solveh_banded(ab, rhs, check_finite=False)
     return out
 
@@ -50,6 +51,8 @@ def box_qp(hess: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     (feasible) iterate if max_iter runs out.
     """
     band = _band_of(hess, bandwidth)
+    from scipy.linalg import solveh_banded
+
     x = solveh_banded(band, g, check_finite=False)
     at_lo, at_hi = np.zeros(len(x), bool), np.zeros(len(x), bool)
     for _ in range(max_iter):  # hold every violated bound at once until none is violated
