@@ -201,3 +201,26 @@ def test_without_onnxruntime_it_falls_back_to_torch(checkpoint, monkeypatch):
     with pytest.warns(UserWarning, match='running the policy in torch'):
         planner = PadaiPlanner(str(checkpoint))
     assert planner.backend == 'torch'
+
+
+def test_a_fresh_onnx_graph_starts_the_planner_without_torch():
+    """A shipped policy (its graph exported from that very checkpoint, with the env settings
+    and observation shapes in its metadata) starts the planner without importing torch, which
+    took about 2 s of a planner node's start-up; the decisions are the graph's either way."""
+    import subprocess
+    import sys
+
+    code = ('import sys\n'
+            'from padai.planners import make_planner\n'
+            "p = make_planner('padai', 'models/t_intersection/policy.pt')\n"
+            "print(p.backend, 'torch' in sys.modules)\n")
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=root, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ['onnx', 'False']
+    # In this process (torch loaded) the same planner, from the same graph, gives the same
+    # configuration as the checkpoint it came from.
+    fast = make_planner('padai', str(root / 'models/t_intersection/policy.pt'))
+    slow = PadaiPlanner(str(root / 'models/t_intersection/policy.pt'), backend='torch')
+    assert fast.config == slow.config and fast.backend == 'onnx'

@@ -427,7 +427,9 @@ def test_shipped_stack_file(tmp_path):
         sim = process_spec(next(n for n in stack.nodes if n.name == 'sim'), variables, tmp_path)
         remaps = [sim.argv[k + 1] for k in range(6, len(sim.argv)) if sim.argv[k] == '-r']
         assert remaps == ['/padai/planning/trajectory:=/padai/gate/trajectory',
-                          '/padai/ego/path_command:=/padai/gate/closed_path']
+                          '/padai/ego/path_command:=/padai/gate/closed_path',
+                          '/padai/ego/autoware_trajectory:='
+                          '/padai/gate/closed_autoware_trajectory']
 
 
 @pytest.mark.parametrize('gate', [False, True])

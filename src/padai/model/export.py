@@ -21,12 +21,14 @@ number of valid polylines (tested against torch on observations with different c
 
 The model's metadata holds `padai_checkpoint_sha256` (of the checkpoint file it was exported
 from) and `padai_inputs` (the input order), so that a stale graph next to a retrained
-checkpoint is noticed (`load_policy`).
+checkpoint is noticed (`load_policy`), and the checkpoint's `env` and `obs_shapes`, so that a
+planner starts from a fresh graph without torch (`padai.decision.onnx_policy`, which also runs
+it).
 """
 
 from __future__ import annotations
 
-import hashlib
+import json
 import logging
 import tempfile
 import time
@@ -38,18 +40,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from padai.decision.onnx_policy import (ENV_KEY, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY,
+                                        SHAPES_KEY)
 from padai.model import ActorCritic, ObsNormalizer
 from padai.model.checkpoint import check_policy, load_checkpoint, policy_from_checkpoint
 
 OPSET = 20
-OUTPUTS = ('action_mean', 'value')
-SHA_KEY = 'padai_checkpoint_sha256'
 BACKENDS = ('onnx', 'torch')
-
-
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 class PolicyGraph(nn.Module):
@@ -120,33 +117,12 @@ def export_onnx(checkpoint: Path, out: Path, opset: int = OPSET) -> Path:
         registry_log.setLevel(level)
     program.model.metadata_props[SHA_KEY] = file_sha256(checkpoint)
     program.model.metadata_props['padai_inputs'] = ','.join(keys)
+    # What a planner needs besides the graph, so that it can start without torch.
+    program.model.metadata_props[ENV_KEY] = json.dumps(ckpt['env'])
+    program.model.metadata_props[SHAPES_KEY] = json.dumps(ckpt['obs_shapes'])
     out.parent.mkdir(parents=True, exist_ok=True)
     program.save(out, external_data=False)
     return out
-
-
-class OnnxPolicy:
-    """A checkpoint's policy in onnxruntime, on one thread (intra- and inter-op)."""
-
-    backend = 'onnx'
-
-    def __init__(self, path: Path):
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        t0 = time.perf_counter()
-        self.session = ort.InferenceSession(str(path), options,
-                                            providers=['CPUExecutionProvider'])
-        self.startup_s = time.perf_counter() - t0  # session creation [s]
-        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.inputs = [i.name for i in self.session.get_inputs()]
-
-    def __call__(self, obs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Batched raw observation arrays -> (action mean [B, A], value [B]), float32."""
-        mean, value = self.session.run(list(OUTPUTS), {k: obs[k] for k in self.inputs})
-        return mean, value
 
 
 class TorchPolicy:

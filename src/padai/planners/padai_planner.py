@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from padai.config import ConfigError
+from padai.decision.onnx_policy import fresh_onnx_policy
 from padai.decision.policy_io import (action_primitive, env_config_of, EnvConfig,
                                       policy_observation, route_speed_limit_mps)
 from padai.decision.primitives import EndConditions
@@ -100,15 +101,18 @@ class PadaiPlanner:
 
     def __init__(self, checkpoint: str, predictor: str | Predictor = 'constant_velocity',
                  backend: str = 'onnx'):
-        # torch only now, so that registering the planner costs the other planners nothing.
-        from padai.model.checkpoint import check_policy, load_checkpoint
-        from padai.model.export import load_policy
-
         path = Path(checkpoint)
         if not path.is_file():
             raise ValueError(f'{path}: no such checkpoint')
-        ckpt = load_checkpoint(path)
-        check_policy(ckpt, path)
+        # A fresh ONNX graph beside the checkpoint carries what is needed: no torch at all.
+        fresh = fresh_onnx_policy(path) if backend == 'onnx' else None
+        if fresh is not None:
+            policy, ckpt = fresh
+        else:  # torch only now, so that registering the planner costs the others nothing
+            from padai.model.checkpoint import check_policy, load_checkpoint
+
+            ckpt = load_checkpoint(path)
+            check_policy(ckpt, path)
         self.checkpoint = path
         self.config: EnvConfig = env_config_of(ckpt, path)
         # The policy sees what its env settings observe: the same keys of the same shapes.
@@ -123,7 +127,11 @@ class PadaiPlanner:
             warnings.warn(f'{path}: trained with perception settings {self.config.perception}; '
                           f'the observation matches training only on a simulator with them',
                           stacklevel=2)
-        self.policy = load_policy(path, backend, ckpt)
+        if fresh is None:
+            from padai.model.export import load_policy
+
+            policy = load_policy(path, backend, ckpt)
+        self.policy = policy
         self.backend = self.policy.backend  # what runs (a fallback may differ from the ask)
         self.predictor = make_predictor(predictor)
         self.mechanism = (SafetyMechanism(self.predictor, self.config.safety)
