@@ -209,7 +209,8 @@ def bench_env(steps: int) -> None:
 def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
     """The ROS stack in real time (`padai stack up --realtime`, Pad-AI on the crossroad, the
     nodes as processes on every core): wall time from the sim's step to the trajectory
-    stamped with it, p50/p99 over about `ticks` ticks (15 s episodes at 10 Hz)."""
+    stamped with it, p50/p99 over about `ticks` ticks (15 s episodes at 10 Hz); then one
+    lockstep episode; with each, the start-up (start to every node ready, graph connected)."""
     import json
     import subprocess
     import sys
@@ -228,12 +229,38 @@ def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
             print(f'ROS real-time bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
             return
         res = json.loads(open(out).read())
-    lat = res['tick_latency_ms']
-    print(f'ROS stack, real time (crossroad, padai, {episodes} episodes, all cores): sim tick '
-          f'-> trajectory p50 {lat["p50_ms"]:.1f} ms, p95 {lat["p95_ms"]:.1f} ms, p99 '
-          f'{lat["p99_ms"]:.1f} ms, max {lat["max_ms"]:.1f} ms over {lat["answered"]} ticks '
-          f'({lat["unanswered"]} unanswered); success {100 * res["success_rate"]:.0f} %')
-    print('target: p99 < 30 ms')
+        lat = res['tick_latency_ms']
+        print(f'ROS stack, real time (crossroad, padai, {episodes} episodes, all cores): sim '
+              f'tick -> trajectory p50 {lat["p50_ms"]:.1f} ms, p95 {lat["p95_ms"]:.1f} ms, p99 '
+              f'{lat["p99_ms"]:.1f} ms, max {lat["max_ms"]:.1f} ms over {lat["answered"]} '
+              f'ticks ({lat["unanswered"]} unanswered); success '
+              f'{100 * res["success_rate"]:.0f} %; {_startup(done.stderr)}')
+        print('targets (issue 16): real-time p99 <= 10 ms; every node ready and the graph '
+              'connected <= 3 s after start')
+        # Lockstep: the same stack, one episode; the tick latency is the whole step's chain.
+        cmd = [*cmd[:cmd.index('--realtime')], *cmd[cmd.index('--realtime') + 1:]]
+        cmd[cmd.index('--episodes') + 1] = '1'
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
+                              else None)
+        if done.returncode != 0:
+            print(f'ROS lockstep bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
+            return
+        lat = json.loads(open(out).read())['tick_latency_ms']
+    print(f'ROS stack, lockstep (crossroad, padai, 1 episode, all cores): tick -> trajectory '
+          f'p50 {lat["p50_ms"]:.1f} ms, p99 {lat["p99_ms"]:.1f} ms over {lat["answered"]} '
+          f'ticks; {_startup(done.stderr)}')
+    print('target (issue 16): lockstep p50 <= 10 ms')
+
+
+def _startup(stderr: str) -> str:
+    """`padai stack up`'s start-up line, shortened."""
+    import re
+
+    found = re.search(r'graph connected after ([0-9.]+) s \(nodes ready after ([^)]*)\)',
+                      stderr)
+    return (f'graph connected {found.group(1)} s after start (ready: {found.group(2)})'
+            if found else 'no start-up line')
 
 
 def bench_train(steps: int, cores: set[int] | None) -> None:
