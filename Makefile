@@ -94,7 +94,7 @@ gate: setup
 # The paper's ablation study (docs/ablations.md, `padai ablate --help`): eight variants trained
 # from scratch on ABLATION_BUDGET environment steps each, three seeds, ABLATION_JOBS runs at a
 # time, each final policy evaluated on 100 episodes from seed 1000; into results/ablations/
-# (runs in runs/ablations/, resumable). 8192 steps: ~1.5 h on the 2-core development machine.
+# (runs in runs/ablations/, resumable). 8192 steps: about 1 h on the 2-core development machine.
 ABLATION_BUDGET ?= 8192
 ABLATION_JOBS ?= 2
 ablations: setup

@@ -1,6 +1,6 @@
 """`padai ablate`: the paper's ablation study (sec. IV.D, Fig. 8), at a budget of your choice.
 
-    padai ablate [--budget 12288] [--seeds 1 2 3] [--jobs 2] [--runs-dir runs/ablations]
+    padai ablate [--budget 8192] [--seeds 1 2 3] [--jobs 2] [--runs-dir runs/ablations]
                  [--out results/ablations] [--variants overtake/reference ...]
                  [--eval-episodes 100] [--eval-seed 1000]
     padai ablate --report-only          # the table and figures again, from --out
@@ -296,8 +296,8 @@ def report(out_dir: Path, budget: int | None = None, figures_dir: Path | None = 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--budget', type=int, default=12288,
-                   help='environment steps (decisions) per run (default: 12288)')
+    p.add_argument('--budget', type=int, default=8192,
+                   help='environment steps (decisions) per run (default: 8192)')
     p.add_argument('--seeds', type=int, nargs='+', default=[1, 2, 3], help='training seeds')
     p.add_argument('--jobs', type=int, default=2, help='runs at a time (one process each)')
     p.add_argument('--runs-dir', type=Path, default=Path('runs/ablations'))
