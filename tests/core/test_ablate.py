@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from padai.learning.ablate import (add_arguments, report, run_study, slug, STUDIES,
@@ -85,3 +86,51 @@ def test_a_tiny_study_runs_end_to_end_and_resumes(tmp_path, capsys):
     assert json.loads((out / 'summary.json').read_text())['variants'] == summary['variants']
     assert report(out)[0] == out / 'summary.json'  # --report-only keeps the budget
     assert json.loads((out / 'summary.json').read_text())['budget_steps'] == 256
+
+
+def _first_observations(variant, tmp_path, mode='early', steps=4):
+    """The observations of the variant's environment (as its `padai train` run builds it),
+    seed 5, the same actions each step."""
+    from padai.learning.env import PadaiEnv
+
+    env = PadaiEnv(env_config(parsed(variant, tmp_path)))
+    obs, _ = env.reset(seed=5, options={'mode': mode})
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(np.array([0.3, 0.0], dtype=np.float32))
+        out.append(obs)
+    return out
+
+
+def test_without_the_visible_region_only_its_polylines_are_gone(tmp_path):
+    """The same episode seen by the reference and by the variant: the variant's observation
+    holds every polyline of the reference's but the visible region's, in the same order and
+    bit for bit, and no visible-region polyline."""
+    from padai.perception.vectors import PolylineType
+
+    ref = _first_observations('overtake/reference', tmp_path)
+    var = _first_observations('overtake/no_visible_region', tmp_path)
+    for a, b in zip(ref, var):
+        kept = a['polyline_mask'] & (a['polyline_type'] != PolylineType.VISIBLE_REGION)
+        assert (a['polyline_type'][a['polyline_mask']] == PolylineType.VISIBLE_REGION).any()
+        assert not (b['polyline_type'] == PolylineType.VISIBLE_REGION).any()
+        n = int(kept.sum())
+        assert int(b['polyline_mask'].sum()) == n
+        np.testing.assert_array_equal(b['polyline_type'][b['polyline_mask']],
+                                      a['polyline_type'][kept])
+        np.testing.assert_array_equal(b['vectors'][b['polyline_mask']], a['vectors'][kept])
+        np.testing.assert_array_equal(b['vector_mask'][b['polyline_mask']],
+                                      a['vector_mask'][kept])
+        np.testing.assert_array_equal(b['ego_state'], a['ego_state'])
+
+
+def test_the_grid_variant_observes_a_grid_and_the_same_ego_state(tmp_path):
+    """The crossroad's grid variant: a [C, H, W] grid (the default 64 x 64 cells) in place of
+    the polylines; the ego-state vector is the reference's."""
+    ref = _first_observations('crossroad/reference', tmp_path, 'both', steps=2)
+    var = _first_observations('crossroad/grid', tmp_path, 'both', steps=2)
+    for a, b in zip(ref, var):
+        assert set(b) == {'grid', 'ego_state'} and 'vectors' in a
+        assert b['grid'].ndim == 3 and b['grid'].shape[1:] == (64, 64)
+        assert b['grid'].any()
+        np.testing.assert_array_equal(b['ego_state'], a['ego_state'])
