@@ -12,7 +12,8 @@ import padai
 
 # Lowest first; modules of one layer may import each other.
 LAYERS = (
-    ('padai.config', 'padai.options', 'padai.progress', 'padai.shipped', 'padai.types'),
+    ('padai.config', 'padai.onnx_policy', 'padai.options', 'padai.progress', 'padai.shipped',
+     'padai.types'),
     ('padai.world',),
     ('padai.perception',),
     ('padai.model',),

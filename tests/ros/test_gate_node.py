@@ -92,4 +92,7 @@ def test_in_real_time_no_plan_and_a_stale_plan_are_replaced():
                          5.0, 'a stale verdict')
     reasons = {v.reason.split(':')[0] for v in stack.verdicts}
     assert reasons <= {'', 'no plan', 'stale', 'held'}, reasons
-    assert all(s.refused == '' for s in stack.statuses[1:])
+    # The first real-time tick (1 / rate_hz after the reset) may come before the gate's first
+    # answer; from then on the sim follows the gate.
+    assert stack.statuses[1].refused in ('', 'no trajectory')
+    assert all(s.refused == '' for s in stack.statuses[2:])

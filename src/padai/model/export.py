@@ -22,7 +22,7 @@ number of valid polylines (tested against torch on observations with different c
 The model's metadata holds `padai_checkpoint_sha256` (of the checkpoint file it was exported
 from) and `padai_inputs` (the input order), so that a stale graph next to a retrained
 checkpoint is noticed (`load_policy`), and the checkpoint's `env` and `obs_shapes`, so that a
-planner starts from a fresh graph without torch (`padai.decision.onnx_policy`, which also runs
+planner starts from a fresh graph without torch (`padai.onnx_policy`, which also runs
 it).
 """
 
@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from padai.decision.onnx_policy import (ENV_KEY, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY,
+from padai.onnx_policy import (ENV_KEY, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY,
                                         SHAPES_KEY)
 from padai.model import ActorCritic, ObsNormalizer
 from padai.model.checkpoint import check_policy, load_checkpoint, policy_from_checkpoint

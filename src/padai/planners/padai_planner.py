@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from padai.config import ConfigError
-from padai.decision.onnx_policy import fresh_onnx_policy
+from padai.onnx_policy import fresh_onnx_policy
 from padai.decision.policy_io import (action_primitive, env_config_of, EnvConfig,
                                       policy_observation, route_speed_limit_mps)
 from padai.decision.primitives import EndConditions
