@@ -51,28 +51,15 @@ def _stack_file(folder: Path) -> Path:
     return path
 
 
-def _statuses(bag: Path) -> list[tuple[int, object]]:
-    """(bag time [ns, wall clock], EpisodeStatus) of every status in the bag, in order."""
+def _messages(bag: Path, topic: str) -> list[tuple[int, object]]:
+    """(bag time [ns, wall clock], message) of every message of `topic` in the bag, in order."""
     from rosbags.highlevel import AnyReader
 
-    from padai_ros import topics
     from padai_ros.bag_io import build_typestore
 
     with AnyReader([bag], default_typestore=build_typestore()) as reader:
-        wanted = [c for c in reader.connections if c.topic == topics.EPISODE_STATUS]
+        wanted = [c for c in reader.connections if c.topic == topic]
         return [(t, reader.deserialize(data, c.msgtype))
-                for c, t, data in reader.messages(wanted)]
-
-
-def _speeds(bag: Path) -> list[tuple[int, float]]:
-    from rosbags.highlevel import AnyReader
-
-    from padai_ros import topics
-    from padai_ros.bag_io import build_typestore
-
-    with AnyReader([bag], default_typestore=build_typestore()) as reader:
-        wanted = [c for c in reader.connections if c.topic == topics.EGO_STATE]
-        return [(t, reader.deserialize(data, c.msgtype).speed_mps)
                 for c, t, data in reader.messages(wanted)]
 
 
@@ -111,9 +98,11 @@ def run_fault(fault: str, scenario: str, planner: str, folder: Path,
     else:
         for p in (psutil.Process(proc.pid), *children):
             p.kill()
-    rest, err = proc.communicate(timeout=300)
+    _, err = proc.communicate(timeout=300)
     lines.append(err)
-    statuses = _statuses(bag)
+    from padai_ros import topics
+
+    statuses = _messages(bag, topics.EPISODE_STATUS)
     figures = {'fault': fault, 'exit_code': proc.returncode, 'bag_statuses': len(statuses),
                'json_written': out.is_file()}
     if out.is_file():
@@ -130,7 +119,8 @@ def run_fault(fault: str, scenario: str, planner: str, folder: Path,
                         None) if braked else None
         if followed is not None:
             figures['recovered_after_s'] = (after[followed][0] - kill_ns) / 1e9
-            low = [v for t, v in _speeds(bag) if kill_ns <= t <= after[followed][0]]
+            low = [ego.speed_mps for t, ego in _messages(bag, topics.EGO_STATE)
+                   if kill_ns <= t <= after[followed][0]]
             figures['lowest_speed_mps'] = min(low) if low else None
         figures['restarted'] = any('restart 1 of 1' in line for line in lines)
     figures['monotonic_bag'] = [t for t, _ in statuses] == sorted(t for t, _ in statuses)
