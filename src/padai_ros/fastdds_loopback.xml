@@ -25,6 +25,20 @@
           <transport_id>shared_memory</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <!-- Participants announce themselves every 100 ms for their first 3 s (Fast DDS: 5
+             times, then every 3 s): a node that starts after another's first burst used to be
+             discovered up to 3 s late, which was most of the stack's start-up. -->
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>30</count>
+              <period>
+                <sec>0</sec>
+                <nanosec>100000000</nanosec>
+              </period>
+            </initialAnnouncements>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
   </profiles>
