@@ -52,22 +52,31 @@ class OnnxPolicy:
         return mean, value
 
 
+def onnx_beside(checkpoint: Path) -> tuple[OnnxPolicy | None, str]:
+    """The graph beside `checkpoint` (suffix .onnx) if it was exported from this very file (its
+    `padai_checkpoint_sha256`), else None and why not (missing, stale). onnxruntime's errors on
+    a broken file propagate."""
+    checkpoint = Path(checkpoint)
+    beside = checkpoint.with_suffix('.onnx')
+    if not beside.exists():
+        return None, f'no {beside}'
+    policy = OnnxPolicy(beside)
+    if policy.metadata.get(SHA_KEY) == file_sha256(checkpoint):
+        return policy, ''
+    return None, f'{beside} was not exported from {checkpoint} (stale)'
+
+
 def fresh_onnx_policy(checkpoint: Path) -> tuple[OnnxPolicy, dict] | None:
-    """The graph beside `checkpoint` (suffix .onnx) and the checkpoint's `env` and
-    `obs_shapes` from its metadata, if it was exported from this very file by an exporter that
-    stores them; else None (the caller then loads the checkpoint itself)."""
-    beside = Path(checkpoint).with_suffix('.onnx')
-    if not beside.is_file():
-        return None
+    """`onnx_beside` and the checkpoint's `env` and `obs_shapes` from the graph's metadata,
+    where its exporter stored them; else None (the caller then loads the checkpoint itself)."""
     try:
-        policy = OnnxPolicy(beside)
+        policy, _ = onnx_beside(checkpoint)
     except Exception:  # a broken file or no onnxruntime: the slow path says what is wrong
         return None
-    meta = policy.metadata
-    if meta.get(SHA_KEY) != file_sha256(checkpoint) or not {ENV_KEY, SHAPES_KEY} <= set(meta):
+    if policy is None or not {ENV_KEY, SHAPES_KEY} <= set(policy.metadata):
         return None
     try:
-        return policy, {'env': json.loads(meta[ENV_KEY]),
-                        'obs_shapes': json.loads(meta[SHAPES_KEY])}
+        return policy, {'env': json.loads(policy.metadata[ENV_KEY]),
+                        'obs_shapes': json.loads(policy.metadata[SHAPES_KEY])}
     except ValueError:
         return None

@@ -40,8 +40,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from padai.onnx_policy import (ENV_KEY, file_sha256, OnnxPolicy, OUTPUTS, SHA_KEY,
-                                        SHAPES_KEY)
+from padai.onnx_policy import (ENV_KEY, file_sha256, onnx_beside, OnnxPolicy, OUTPUTS,
+                               SHA_KEY, SHAPES_KEY)
 from padai.model import ActorCritic, ObsNormalizer
 from padai.model.checkpoint import check_policy, load_checkpoint, policy_from_checkpoint
 
@@ -164,15 +164,11 @@ def load_policy(checkpoint: Path, backend: str = 'onnx',
     check_policy(ckpt, checkpoint)  # a bad checkpoint is refused, not exported and fallen back
     if backend == 'torch':
         return TorchPolicy(ckpt, checkpoint)
-    beside = checkpoint.with_suffix('.onnx')
     try:
-        if beside.exists():
-            policy = OnnxPolicy(beside)
-            if policy.metadata.get(SHA_KEY) == file_sha256(checkpoint):
-                return policy
-            why = f'{beside} was not exported from {checkpoint} (stale)'
-        else:
-            why = f'no {beside}'
+        policy, why = onnx_beside(checkpoint)
+        if policy is not None:
+            return policy
+        beside = checkpoint.with_suffix('.onnx')
         warnings.warn(f'{why}: exporting the policy to ONNX on the fly (run padai export '
                       f'--checkpoint {checkpoint} -o {beside} to keep it)', stacklevel=2)
         with tempfile.TemporaryDirectory(prefix='padai-onnx-') as tmp:
