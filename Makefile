@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 gate ablations clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 variants gate ablations clean distclean
 
 setup:
 	scripts/setup.sh
@@ -62,6 +62,24 @@ baselines: setup
 	      --workers $(BASELINE_WORKERS) --json $(BASELINE_DIR)/$$s-$$p.json || exit 1; \
 	  done; done; \
 	padai report $(BASELINE_DIR)/*.json -o $(BASELINE_DIR)/report
+
+# Robustness beyond the three files (docs/variants.md): the scenario variants of
+# src/padai/world/scenarios/variants/ (scripts/make_variants.py writes them; training never sees
+# them), 40 episodes per variant and planner from seed 1000, Pad-AI with the shipped policy of
+# the variant's base scenario; then the table. soap_fast takes ~20 min per overtake variant.
+VARIANT_PLANNERS ?= constant_speed emp rsa soap_fast padai
+VARIANT_EPISODES ?= 40
+VARIANT_DIR ?= results/variants
+variants: setup
+	$(IN_ENV) mkdir -p $(VARIANT_DIR) && for f in src/padai/world/scenarios/variants/*.yaml; do \
+	  v=$$(basename $$f .yaml); \
+	  case $$v in overtake_*) b=overtake;; t_intersection_*) b=t_intersection;; *) b=crossroad;; esac; \
+	  for p in $(VARIANT_PLANNERS); do \
+	    ckpt=$$([ $$p != padai ] || echo "--checkpoint models/$$b/policy.pt"); \
+	    padai eval --scenario variants/$$v --planner $$p $$ckpt --episodes $(VARIANT_EPISODES) \
+	      --seed 1000 --workers $(BASELINE_WORKERS) --json $(VARIANT_DIR)/$$v-$$p.json || exit 1; \
+	  done; done; \
+	padai report $(VARIANT_DIR)/*.json -o $(VARIANT_DIR)/report
 
 # The safety gate's table (docs/safety_gate.md): EMP and constant speed behind the gate
 # in-process (padai eval --gate), and the outside example planner (examples/lane_follower.py)

@@ -46,7 +46,6 @@ from pathlib import Path
 from typing import Callable
 
 from padai.config import ConfigError
-from padai.shipped import models_dir, shipped_policy
 from padai_ros import topics
 from padai_ros.network import dds_environment, PROFILE_VARIABLES
 from padai_ros.stack_file import (DEFAULT_STACK, enabled, load_stack, NodeSpec, process_spec,
@@ -377,18 +376,19 @@ def _plan(args: argparse.Namespace):
     if args.mode is not None and args.mode not in scenario.modes:
         raise ConfigError(f'{args.scenario}: unknown mode {args.mode!r} (modes: '
                           f'{", ".join(scenario.mode_names)})')
+    from padai.planners import checkpoint_or_shipped, make_planner
+
     if args.external_planner is None and args.checkpoint is not None:
         # The planner node would load it only once started: a bad file fails here instead,
         # through the planner's own loading, before any node runs.
-        from padai.planners import make_planner
         make_planner(args.planner, args.checkpoint)
     # Say which policy runs.
-    if args.external_planner is None and args.planner == 'padai' and args.checkpoint is None:
-        policy = shipped_policy(scenario.name)
-        if policy is None:
-            raise ConfigError(f'no shipped policy for {scenario.name} in {models_dir()}; give '
-                              f'--checkpoint PATH')
-        args.checkpoint = str(policy)
+    if args.external_planner is None and args.checkpoint is None:
+        try:
+            shipped = checkpoint_or_shipped(args.planner, None, scenario.name)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        args.checkpoint = None if shipped is None else str(Path(shipped).resolve())
     modes = scenario.mode_names if args.mode is None else (args.mode,)
     jobs = episode_jobs(modes, args.episodes, args.seed)
     variables = variables_of(args)

@@ -217,3 +217,22 @@ def test_make_planner_checkpoint(monkeypatch):
         make_planner('learned')
     with pytest.raises(ValueError, match='takes no checkpoint'):
         make_planner('constant_speed', 'w.pt')
+
+
+def test_padai_without_a_checkpoint_runs_the_shipped_policy_of_the_scenario(tmp_path,
+                                                                            monkeypatch):
+    """`padai eval --planner padai` without --checkpoint: the scenario's shipped policy, named
+    in the results (so `padai reproduce` re-runs the same); no shipped policy: a clear error."""
+    from padai.planners import checkpoint_or_shipped
+    from padai.shipped import MODELS_ENV
+
+    res = evaluate(EvalConfig('t_intersection', 'padai', None, 2, 1000))
+    assert res['checkpoint'] == 'models/t_intersection/policy.pt'
+    given = evaluate(EvalConfig('t_intersection', 'padai', 'models/t_intersection/policy.pt', 2,
+                                1000))
+    assert [r['steps'] for r in res['runs']] == [r['steps'] for r in given['runs']]
+    assert checkpoint_or_shipped('constant_speed', None, 'crossroad') is None
+    monkeypatch.setenv(MODELS_ENV, str(tmp_path))
+    with pytest.raises(ValueError, match=f'no shipped policy for crossroad in {tmp_path}'):
+        checkpoint_or_shipped('padai', None, 'crossroad')
+    assert main(['eval', '--scenario', 'crossroad', '--planner', 'padai', '--episodes', '1']) == 2

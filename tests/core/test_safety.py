@@ -170,6 +170,180 @@ def test_the_chunked_crossing_zone_equals_the_whole_ray(name):
                           np.array([10.0]), 4.5, 1.8)
         d_ego, look = rng.uniform(-2.0, 2.0), float(rng.choice([0.5, 12.0, 12.5, 60.0]))
         want = _crossing_zone_whole_ray(path, d_ego, pred, look)
-        assert _crossing_zone(path, d_ego, pred, look) == want
+        assert _crossing_zone(path, d_ego, x, y, yaw, look) == want
         found += want is not None
     assert found > 30
+
+
+# --- The proper response in a conflict zone (issue 14): never stop inside a crossing ----------
+
+def _junction(ego_before_zone_m, v_mps, agent_back_m=15.0):
+    """A T-intersection observation with the ego `ego_before_zone_m` before the point where a
+    crossing car's straight path cuts the ego's route, the car `agent_back_m` from it."""
+    from dataclasses import replace
+
+    from padai.types import ObservedAgent
+
+    sc = load_scenario('t_intersection')
+    obs = Simulator(sc).reset('none', 0)
+    path = obs.road.route_path
+    s_z = 150.0
+    h = float(path.heading(s_z))
+    zx, zy = path.position(s_z, 0.0)
+    side = h + np.pi / 2
+    car = ObservedAgent(7, 'car', float(zx - agent_back_m * np.cos(side)),
+                        float(zy - agent_back_m * np.sin(side)), side, 10.0, 0.0, 4.8, 1.9,
+                        np.zeros((1, 5)), 0.0)
+    s = s_z - ego_before_zone_m
+    ex, ey = path.position(s, 0.0)
+    ego = replace(obs.ego, x_m=float(ex), y_m=float(ey), yaw_rad=float(path.heading(s)),
+                  v_mps=v_mps, s_m=s, d_m=0.0)
+    return sc, replace(obs, ego=ego, agents=(car,))
+
+
+def _stop_s(traj, obs):
+    return float(obs.road.route_path.project_point(traj.x_m[-1], traj.y_m[-1], obs.ego.s_m)[0])
+
+
+def test_conflict_zone_of_a_crossing_car_spans_the_ego_body_and_the_car_width():
+    from padai.decision.safety import ConflictZone
+
+    sc, obs = _junction(20.0, 8.0)
+    (zone,) = SafetyMechanism(ConstantVelocityPredictor()).conflict_zones(obs, 4.8, 1.9)
+    half = 0.5 * 4.8 + 0.5 * 1.9
+    assert isinstance(zone, ConflictZone) and zone.agent_id == 7 and not zone.occupied
+    assert zone.enter_s_m == pytest.approx(150.0 - half, abs=0.3)
+    assert zone.leave_s_m - zone.enter_s_m == pytest.approx(2 * half)
+    _, inside = _junction(20.0, 8.0, agent_back_m=1.0)
+    (zone,) = SafetyMechanism(ConstantVelocityPredictor()).conflict_zones(inside, 4.8, 1.9)
+    assert zone.occupied
+
+
+@pytest.mark.parametrize('before_m, v_mps, back_m, expect', [
+    (20.0, 8.0, 15.0, 'brake'),      # stops before the zone at b_min: the response is unchanged
+    (9.5, 8.0, 15.0, 'brake_max'),   # b_min would stop inside, the ego's limit stops before it
+    (5.0, 8.0, 30.0, 'clear'),       # committed: no braking stops it before the zone
+    (0.0, 0.5, 30.0, 'clear'),       # at a crawl inside the zone: it drives out
+    (5.0, 8.0, 15.0, 'enter'),       # committed, but the car arrives before it could clear
+])
+def test_the_proper_response_never_stops_inside_a_conflict_zone_it_can_clear(
+        before_m, v_mps, back_m, expect):
+    from padai.decision.safety import response_plan, ZONE_MARGIN_M
+    from padai.decision.trajectory import check_trajectory, step_reach_m
+
+    sc, obs = _junction(before_m, v_mps, back_m)
+    mech = SafetyMechanism(ConstantVelocityPredictor())
+    (zone,) = zones = mech.conflict_zones(obs, sc.ego.length_m, sc.ego.width_m)
+    b_min, limits = mech.params.brake_min_mps2, sc.ego.limits
+    old = proper_response(obs, b_min)
+    new = proper_response(obs, b_min, zones=zones, limits=limits)
+    decel, clear = response_plan(obs.ego.s_m, v_mps, b_min, zones, limits)
+    stop = _stop_s(new, obs)
+    assert new.v_mps[-1] == 0.0
+    if expect != 'enter':
+        assert (stop <= zone.enter_s_m - ZONE_MARGIN_M + 1e-6
+                or stop >= zone.leave_s_m + ZONE_MARGIN_M)
+    xy = np.array([obs.ego.x_m, obs.ego.y_m])
+    assert check_trajectory(new, obs.t_s, sc.dt_s, xy, limits,
+                            reach_m=step_reach_m(v_mps, sc.dt_s, limits)) is None
+    if expect == 'brake':
+        assert (decel, clear) == (b_min, None)
+        for a, b in zip(old.__dict__.values(), new.__dict__.values()):
+            np.testing.assert_array_equal(a, b)
+    elif expect == 'brake_max':
+        assert (decel, clear) == (limits.brake_max_mps2, None)
+        assert zone.enter_s_m - ZONE_MARGIN_M < _stop_s(old, obs) < zone.leave_s_m  # the old flaw
+    elif expect == 'enter':  # braking at the limit enters it least
+        assert (decel, clear) == (limits.brake_max_mps2, None)
+        assert zone.enter_s_m - ZONE_MARGIN_M < stop < _stop_s(old, obs)
+    else:
+        assert decel == b_min and clear == pytest.approx(zone.leave_s_m + ZONE_MARGIN_M)
+        braking = int(np.argmax(new.a_mps2 < 0.0))
+        s_brake = obs.road.route_path.project_point(new.x_m[braking], new.y_m[braking],
+                                                    obs.ego.s_m)[0]
+        assert s_brake >= clear - 0.35  # within a sample's travel of the clearing point
+        assert np.all(np.diff(new.v_mps[:braking]) >= -1e-9)  # no speed lost before it
+        assert _stop_s(old, obs) < zone.leave_s_m  # braking alone stops inside it
+
+
+def test_an_occupied_zone_is_never_driven_into():
+    from padai.decision.safety import response_plan
+
+    sc, obs = _junction(5.0, 8.0, agent_back_m=1.0)
+    mech = SafetyMechanism(ConstantVelocityPredictor())
+    zones = mech.conflict_zones(obs, sc.ego.length_m, sc.ego.width_m)
+    assert response_plan(obs.ego.s_m, 8.0, mech.params.brake_min_mps2, zones,
+                         sc.ego.limits) == (sc.ego.limits.brake_max_mps2, None)
+
+
+def test_chained_zones_are_cleared_together():
+    """The braking after the first zone would end in the second: both are cleared."""
+    from padai.decision.safety import ConflictZone, response_plan, ZONE_MARGIN_M
+    from padai.world.scenario import VehicleLimits
+
+    limits = VehicleLimits(3.5, 8.0, 0.3, 4.0)
+    first, second = ConflictZone(1, 10.0, 16.0, 5.0), ConflictZone(2, 20.0, 26.0, 5.0)
+    assert response_plan(9.0, 8.0, 4.0, (second, first), limits) == \
+        (4.0, 26.0 + ZONE_MARGIN_M)
+    assert response_plan(9.0, 8.0, 4.0, (first, ConflictZone(2, 60.0, 66.0, 0.0)), limits) == \
+        (4.0, 16.0 + ZONE_MARGIN_M)
+    # The second car arrives before the ego could leave its zone (2.1 s at 8 m/s): the limit.
+    assert response_plan(9.0, 8.0, 4.0, (first, ConflictZone(2, 20.0, 26.0, 2.3)), limits) == \
+        (8.0, None)
+    assert response_plan(30.0, 8.0, 4.0, (first, second), limits) == (4.0, None)  # behind it
+
+
+def test_clearing_trajectory_accelerates_holds_then_brakes():
+    from padai.decision.trajectory import clearing_trajectory
+
+    def along_x(tau, s, v):
+        return s, np.zeros_like(s), np.zeros_like(s)
+
+    traj = clearing_trajectory(1.0, 1.0, 3.0, 2.0, 10.0, 4.0, along_x, s0_m=0.0)
+    # 1 s of acceleration to 3 m/s (2 m), 8 m at 3 m/s (2.67 s), 0.75 s of braking (1.125 m).
+    assert traj.t_s[-1] >= 1.0 + 1.0 + 8.0 / 3.0 + 0.75
+    assert traj.x_m[-1] == pytest.approx(10.0 + 9.0 / 8.0)
+    assert traj.v_mps[-1] == 0.0 and traj.v_mps.max() == pytest.approx(3.0)
+    np.testing.assert_allclose(np.diff(traj.x_m) / 0.1,
+                               0.5 * (traj.v_mps[1:] + traj.v_mps[:-1]), atol=0.06)
+    fast = clearing_trajectory(0.0, 9.0, 3.0, 2.0, 10.0, 4.0, along_x)
+    assert fast.v_mps[0] == 9.0 and fast.a_mps2[0] == 0.0  # a faster ego keeps its speed
+    with pytest.raises(ValueError, match='deceleration > 0'):
+        clearing_trajectory(0.0, 1.0, 3.0, 0.0, 10.0, 4.0, along_x)
+
+
+def test_the_late_car_at_the_t_intersection_no_longer_hits_the_braking_ego():
+    """Benchmark v2, `late`, seed 1014: the shipped policy's primitive is terminated 6 m before
+    the zone of the car that emerges; braking at b_min stopped the ego at the zone's edge and
+    the car hit it (recorded in results/superseded/); the response now brakes at the ego's
+    limit and stops before the zone."""
+    from padai.evaluation.rollout import run_episode
+    from padai.planners import make_planner
+
+    sc = load_scenario('t_intersection')
+    record = run_episode(Simulator(sc), make_planner('padai', 'models/t_intersection/policy.pt'),
+                         'late', 1014)
+    assert record.outcome is Outcome.SUCCESS
+
+
+def test_a_car_stopped_across_the_ego_lane_past_its_line_is_still_a_conflict():
+    """A crossing car whose centre is past the ego's line but whose body is still over the
+    ego's lane (a yielding car that overshot and stopped there): its zone is where it is,
+    occupied, and driving on towards it is unsafe. Before, its straight path never crossed
+    the ego's line ahead of it, so the mechanism ignored it and the ego drove into it."""
+    from dataclasses import replace
+
+    from padai.decision.primitives import frenet_state, generate
+
+    sc, obs = _junction(12.0, 8.0, agent_back_m=-1.5)
+    obs = replace(obs, agents=(replace(obs.agents[0], v_mps=0.0),))
+    mech = SafetyMechanism(ConstantVelocityPredictor())
+    (zone,) = mech.conflict_zones(obs, sc.ego.length_m, sc.ego.width_m)
+    assert zone.occupied and zone.enter_s_m < 150.0 < zone.leave_s_m
+    path = obs.road.route_path
+    drive_on = generate(frenet_state(obs.ego, path), 8.0, 0.0, path, obs.t_s, sc.ego.limits)
+    verdict = mech.check(drive_on.trajectory(), obs, sc.ego.length_m, sc.ego.width_m)
+    assert not verdict.safe and verdict.rule == 'crossing_conflict' and verdict.agent_id == 7
+    _, clear = _junction(12.0, 8.0, agent_back_m=-4.0)  # its rear has left the ego's lane
+    assert mech.conflict_zones(replace(clear, agents=(replace(clear.agents[0], v_mps=0.0),)),
+                               sc.ego.length_m, sc.ego.width_m) == ()

@@ -38,8 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from padai.decision.safety import proper_response, SafetyConfig, SafetyMechanism, SafetyVerdict
-from padai.decision.trajectory import (check_trajectory, step_reach_m, stopping_trajectory,
-                                      Trajectory)
+from padai.decision.trajectory import (check_trajectory, step_reach_m, Trajectory)
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import Observation
 from padai.world.geometry import box_corners, pairwise_overlap
@@ -160,11 +159,13 @@ class SafetyGate:
         """Why the unsafe `plan` is kept rather than braking at `decel_mps2` (the module
         docstring), or None."""
         ego, cfg = self.scenario.ego, self.mechanism.config
+        zones = self.mechanism.conflict_zones(obs, ego.length_m, ego.width_m)
         preds = self.mechanism.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
                                                  observation=obs)
         brake, keep = (first_contact_s(traj, preds, obs.t_s, self.contact_horizon_s, cfg.dt_s,
                                        ego.length_m, ego.width_m)
-                       for traj in (proper_response(obs, decel_mps2), plan))
+                       for traj in (proper_response(obs, decel_mps2, zones=zones,
+                                                    limits=ego.limits), plan))
         if math.isinf(keep) and not math.isinf(brake):
             return (f'braking cannot restore it and would touch an agent at +{brake:.1f} s, '
                     f'the plan does not')
@@ -178,20 +179,17 @@ class SafetyGate:
                                 reach_m=step_reach_m(ego.v_mps, sc.dt_s, limits))
 
     def _response(self, obs: Observation, decel_mps2: float) -> Trajectory:
-        """The proper response at `decel_mps2`; where its settling lateral motion is more than
-        the ego may follow (`problem`: at a crawl its heading turns faster than the curvature
-        limit allows), the same braking in lane at the ego's lateral offset, which is what the
+        """The proper response at `decel_mps2`, never stopping inside a conflict zone
+        (`safety.response_plan`); where its settling lateral motion is more than the ego may
+        follow (`problem`: at a crawl its heading turns faster than the curvature limit
+        allows), the same motion in lane at the ego's lateral offset, which is what the
         simulator itself does with a plan it refuses."""
-        response = proper_response(obs, decel_mps2)
+        ego = self.scenario.ego
+        zones = self.mechanism.conflict_zones(obs, ego.length_m, ego.width_m)
+        response = proper_response(obs, decel_mps2, zones=zones, limits=ego.limits)
         if self.problem(response, obs) is None:
             return response
-        path, ego = obs.road.route_path, obs.ego
-
-        def in_lane(tau: np.ndarray, s: np.ndarray, v: np.ndarray):
-            xy = path.position(s, np.full_like(s, ego.d_m))
-            return xy[:, 0], xy[:, 1], path.heading(s)
-
-        return stopping_trajectory(obs.t_s, ego.v_mps, decel_mps2, in_lane, ego.s_m)
+        return proper_response(obs, decel_mps2, zones=zones, limits=ego.limits, in_lane=True)
 
     def _replace(self, obs: Observation, reason: str, verdict: SafetyVerdict | None = None,
                  decel_mps2: float | None = None) -> GateStep:

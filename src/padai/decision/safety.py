@@ -23,11 +23,11 @@ import numpy as np
 from padai.decision.polynomial import evaluate, quintic
 from padai.decision.primitives import Primitive
 from padai.decision.rss import Body, check_crossing, check_pair, rss_preset, RssParams
-from padai.decision.trajectory import stopping_trajectory, Trajectory
+from padai.decision.trajectory import clearing_trajectory, stopping_trajectory, Trajectory
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import EgoState, Observation
 from padai.world.road import Polyline
-from padai.world.scenario import EgoSpec
+from padai.world.scenario import EgoSpec, VehicleLimits
 
 
 @dataclass(frozen=True)
@@ -49,13 +49,13 @@ class SafetyVerdict:
     margin_m: float = math.inf  # tightest margin found (negative when unsafe) [m]
 
 
-def _crossing_zone(path: Polyline, d_ego: float, pred: Prediction, look_m: float
-                   ) -> float | None:
-    """Arc length on the ego route where the agent's straight predicted path crosses the ego's
-    lateral offset d_ego, or None when it does not within look_m."""
-    c, s = math.cos(pred.yaw_rad[0]), math.sin(pred.yaw_rad[0])
+def _crossing_zone(path: Polyline, d_ego: float, x_m: float, y_m: float, yaw_rad: float,
+                   look_m: float) -> float | None:
+    """Arc length on the ego route where the straight path of an agent at (x_m, y_m) heading
+    yaw_rad crosses the ego's lateral offset d_ego, or None when it does not within look_m."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     ray = np.arange(0.0, look_m, 0.5)  # [M]
-    pts = np.stack([pred.x_m[0] + c * ray, pred.y_m[0] + s * ray], axis=1)
+    pts = np.stack([x_m + c * ray, y_m + s * ray], axis=1)
     # Projected a chunk at a time (each point's projection is its own), stopping at the first
     # crossing: most agents cross within the first chunks.
     for lo in range(0, len(pts) - 1, _ZONE_CHUNK):
@@ -70,6 +70,50 @@ def _crossing_zone(path: Polyline, d_ego: float, pred: Prediction, look_m: float
 
 
 _ZONE_CHUNK = 24  # ray points per projection in _crossing_zone (12 m)
+
+
+def _is_crossing(rel_heading_rad: float) -> bool:
+    """Does an agent at this heading relative to the route cross it (45 to 135 degrees)?"""
+    return math.radians(45.0) < abs(rel_heading_rad) < math.radians(135.0)
+
+
+def _zone_of(path: Polyline, d_ego: float, s_m: float, d_m: float, x_m: float, y_m: float,
+             yaw_rad: float, length_m: float, ego_width_m: float, look_m: float
+             ) -> tuple[float, float] | None:
+    """The conflict zone of a crossing agent at (x_m, y_m) heading yaw_rad, on the route at
+    (s_m, d_m): (the zone's arc length on the ego route, the agent's signed distance to it
+    along its heading), or None. The zone is where its straight path crosses the ego's lateral
+    offset d_ego ahead of it (`_crossing_zone`); when its centre is past that line but its body
+    is still over it (a car that pulled out across the ego's lane and stopped there), it is
+    where the agent is, at a negative distance."""
+    zone_s = _crossing_zone(path, d_ego, x_m, y_m, yaw_rad, look_m)
+    if zone_s is not None:
+        zone_xy = path.position(zone_s, d_ego)
+        return zone_s, float(np.hypot(zone_xy[0] - x_m, zone_xy[1] - y_m))
+    if abs(d_m - d_ego) < 0.5 * length_m + 0.5 * ego_width_m:
+        return s_m, -abs(d_m - d_ego)
+    return None
+
+
+@dataclass(frozen=True)
+class ConflictZone:
+    """Where the ego's body overlaps a crossing agent's straight path: the ego centre's arc
+    lengths on its route from entering to leaving [m], and when the agent's body reaches the
+    ego's lane at its present speed [s from now; 0 when it is there, inf when it stands]."""
+
+    agent_id: int
+    enter_s_m: float
+    leave_s_m: float
+    arrive_s: float
+
+    @property
+    def occupied(self) -> bool:
+        return self.arrive_s == 0.0
+
+
+ZONE_MARGIN_M = 1.0  # the proper response stops this far before a zone, or clears it by this
+CLEAR_SPEED_MPS = 3.0  # the least speed at which the proper response clears a zone
+CLEAR_BUFFER_S = 0.5  # a zone is cleared only when the ego leaves it this long before the agent
 
 
 class SafetyMechanism:
@@ -117,15 +161,15 @@ class SafetyMechanism:
         s0, d0, heading0 = path.project_point(float(pred.x_m[0]), float(pred.y_m[0]),
                                               ego_now.s_m)
         rel0 = math.remainder(float(pred.yaw_rad[0]) - heading0, 2.0 * math.pi)
-        crossing = math.radians(45.0) < abs(rel0) < math.radians(135.0)
-        zone_s = _crossing_zone(path, ego_now.d_m, pred, self.config.crossing_look_m
-                                ) if crossing else None
+        crossing = _is_crossing(rel0)
         tightest = math.inf
         if crossing:
-            if zone_s is None:
+            zone = _zone_of(path, ego_now.d_m, s0, d0, float(pred.x_m[0]), float(pred.y_m[0]),
+                            float(pred.yaw_rad[0]), pred.length_m, ego[0].width_m,
+                            self.config.crossing_look_m)
+            if zone is None:
                 return SafetyVerdict(True, pred.agent_id)
-            zone_xy = path.position(zone_s, ego_now.d_m)
-            to_zone = float(np.hypot(zone_xy[0] - pred.x_m[0], zone_xy[1] - pred.y_m[0]))
+            zone_s, to_zone = zone
         for k, (t, e) in enumerate(zip(taus, ego)):
             if crossing:
                 # Distances along each one's path to entering and leaving the zone.
@@ -149,26 +193,103 @@ class SafetyMechanism:
             tightest = min(tightest, v.margin_m)
         return SafetyVerdict(True, pred.agent_id, '', None, tightest)
 
+    def conflict_zones(self, obs: Observation, ego_length_m: float, ego_width_m: float
+                       ) -> tuple[ConflictZone, ...]:
+        """The conflict zones of the observed crossing agents on the ego's route ahead, from
+        their present poses (the zones `check` puts at the start of its horizon)."""
+        path, ego = obs.road.route_path, obs.ego
+        zones = []
+        for a in obs.agents:
+            s, d, heading = path.project_point(a.x_m, a.y_m, ego.s_m)
+            if not _is_crossing(math.remainder(a.yaw_rad - heading, 2.0 * math.pi)):
+                continue
+            zone = _zone_of(path, ego.d_m, s, d, a.x_m, a.y_m, a.yaw_rad, a.length_m,
+                            ego_width_m, self.config.crossing_look_m)
+            if zone is None:
+                continue
+            zone_s, to_zone = zone
+            half_e = 0.5 * ego_length_m + 0.5 * a.width_m
+            gap = max(abs(to_zone) - 0.5 * a.length_m - 0.5 * ego_width_m, 0.0)
+            arrive = 0.0 if gap == 0.0 else gap / a.v_mps if a.v_mps > 1e-3 else math.inf
+            zones.append(ConflictZone(a.agent_id, zone_s - half_e, zone_s + half_e, arrive))
+        return tuple(zones)
+
+
+def response_plan(s_m: float, v_mps: float, decel_mps2: float, zones: tuple[ConflictZone, ...],
+                  limits: VehicleLimits) -> tuple[float, float | None]:
+    """How the proper response meets the conflict zones ahead: (deceleration, arc length to
+    clear before braking or None).
+
+    Braking at `decel_mps2` when it stops at least `ZONE_MARGIN_M` before every zone it would
+    otherwise enter (or when there is none); else braking at the ego's limit when that stops
+    before it; else, committed, the ego clears the zone (and every zone its braking after it
+    would end in) at no less than its speed before braking, as RSS's intersection rules
+    intend (stopping inside a crossing is where the crossing car hits it), provided it leaves
+    each zone `CLEAR_BUFFER_S` before that zone's agent arrives at its present speed; where it
+    cannot, it brakes at its limit, to enter as little as it can."""
+    ahead = sorted((z for z in zones if z.leave_s_m > s_m), key=lambda z: z.enter_s_m)
+    hardest = max(decel_mps2, limits.brake_max_mps2)
+    for k, zone in enumerate(ahead):
+        entry = zone.enter_s_m - ZONE_MARGIN_M
+        if s_m + v_mps ** 2 / (2.0 * decel_mps2) <= entry:
+            return decel_mps2, None
+        if s_m + v_mps ** 2 / (2.0 * hardest) <= entry:
+            return hardest, None
+        v_clear = max(v_mps, CLEAR_SPEED_MPS)
+        crossed = [zone]
+        for later in ahead[k + 1:]:
+            clear = max(z.leave_s_m for z in crossed) + ZONE_MARGIN_M
+            if clear + v_clear ** 2 / (2.0 * decel_mps2) > later.enter_s_m - ZONE_MARGIN_M:
+                crossed.append(later)
+        if all(_time_to_cover(z.leave_s_m - s_m, v_mps, v_clear, limits.accel_max_mps2)
+               <= z.arrive_s - CLEAR_BUFFER_S for z in crossed):
+            return decel_mps2, max(z.leave_s_m for z in crossed) + ZONE_MARGIN_M
+        return hardest, None
+    return decel_mps2, None
+
+
+def _time_to_cover(distance_m: float, v0_mps: float, v_mps: float, accel_mps2: float) -> float:
+    """Time to drive `distance_m` from `v0_mps`, accelerating at `accel_mps2` up to `v_mps` and
+    holding it [s]."""
+    t1 = (v_mps - v0_mps) / accel_mps2
+    d1 = v0_mps * t1 + 0.5 * accel_mps2 * t1 ** 2
+    if distance_m <= d1:
+        return (math.sqrt(v0_mps ** 2 + 2.0 * accel_mps2 * max(distance_m, 0.0)) - v0_mps
+                ) / accel_mps2
+    return t1 + (distance_m - d1) / v_mps
+
 
 def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
-                    dt_s: float = 0.1) -> Trajectory:
+                    dt_s: float = 0.1, zones: tuple[ConflictZone, ...] = (),
+                    limits: VehicleLimits | None = None, in_lane: bool = False) -> Trajectory:
     """RSS proper response: brake at `decel_mps2` along the route and stop lateral motion
-    (the lateral offset settles smoothly within 1.5 s)."""
+    (the lateral offset settles smoothly within 1.5 s; with `in_lane` it is held).
+
+    With the conflict zones ahead (`SafetyMechanism.conflict_zones`) and the ego's `limits`
+    it does not stop inside a zone where it need not (`response_plan`): it brakes harder to
+    stop before it, or clears it first (`clearing_trajectory`)."""
     ego, path = obs.ego, obs.road.route_path
     heading = float(path.heading(ego.s_m))
-    d_dot = ego.v_mps * math.sin(ego.yaw_rad - heading)
+    d_dot = 0.0 if in_lane else ego.v_mps * math.sin(ego.yaw_rad - heading)
     settle = 1.5
     lat = quintic(ego.d_m, d_dot, 0.0, ego.d_m + 0.5 * d_dot * settle, 0.0, 0.0, settle)
 
     def on_route(tau: np.ndarray, s: np.ndarray, v: np.ndarray):
+        if in_lane:
+            xy = path.position(s, np.full_like(s, ego.d_m))
+            return xy[:, 0], xy[:, 1], path.heading(s)
         tl = np.minimum(tau, settle)
         d = evaluate(lat, tl)
         d_rate = np.where(tau < settle, evaluate(lat, tl, 1), 0.0)
         xy = path.position(s, d)
         return xy[:, 0], xy[:, 1], path.heading(s) + np.arctan2(d_rate, np.maximum(v, 0.5))
 
-    return stopping_trajectory(obs.t_s, ego.v_mps, decel_mps2, on_route, ego.s_m, horizon_s,
-                               dt_s)
+    decel, clear = (response_plan(ego.s_m, ego.v_mps, decel_mps2, zones, limits)
+                    if zones and limits is not None else (decel_mps2, None))
+    if clear is not None:
+        return clearing_trajectory(obs.t_s, ego.v_mps, CLEAR_SPEED_MPS, limits.accel_max_mps2,
+                                   clear, decel, on_route, ego.s_m, horizon_s, dt_s)
+    return stopping_trajectory(obs.t_s, ego.v_mps, decel, on_route, ego.s_m, horizon_s, dt_s)
 
 
 class PrimitiveRunner:
@@ -208,5 +329,8 @@ class PrimitiveRunner:
         return self.trajectory
 
     def _terminate(self, obs: Observation, reason: str) -> None:
-        self.trajectory = proper_response(obs, self.decel_mps2)
+        zones = (self.mechanism.conflict_zones(obs, self.ego.length_m, self.ego.width_m)
+                 if self.mechanism else ())
+        self.trajectory = proper_response(obs, self.decel_mps2, zones=zones,
+                                          limits=self.ego.limits)
         self.risky, self.reason, self.terminated_s = True, reason, obs.t_s

@@ -115,6 +115,39 @@ def stopping_trajectory(t0_s: float, v0_mps: float, decel_mps2: float, place: Pl
     return Trajectory(t0_s + tau, x, y, yaw, v, np.where(tau < t_stop, -decel_mps2, 0.0))
 
 
+def clearing_trajectory(t0_s: float, v0_mps: float, v_clear_mps: float, accel_mps2: float,
+                        clear_s_m: float, decel_mps2: float, place: Placement,
+                        s0_m: float = 0.0, horizon_s: float = 3.0,
+                        dt_s: float = 0.1) -> Trajectory:
+    """Drive on to the arc length `clear_s_m` before braking: from `v0_mps` up to `v_clear_mps`
+    at `accel_mps2` (no speed is lost: a faster ego keeps its speed), on at that speed until
+    the arc length reaches `clear_s_m`, then braking at `decel_mps2` to a standstill: the
+    proper response of an ego that cannot stop before a conflict zone (`safety`). Sampled every
+    `dt_s` from `t0_s` over `horizon_s`, or longer when the stop comes later; `place` as in
+    `stopping_trajectory`."""
+    if not (decel_mps2 > 0.0 and accel_mps2 > 0.0):
+        raise ValueError(f'clearing_trajectory: expected an acceleration and a deceleration > 0, '
+                         f'got {accel_mps2} and {decel_mps2}')
+    v_c = max(v0_mps, v_clear_mps)
+    t1 = (v_c - v0_mps) / accel_mps2  # end of the acceleration
+    s1 = s0_m + v0_mps * t1 + 0.5 * accel_mps2 * t1 ** 2
+    t2 = t1 + max(clear_s_m - s1, 0.0) / v_c  # start of the braking
+    s2 = s1 + v_c * (t2 - t1)
+    t3 = t2 + v_c / decel_mps2  # the stop
+    span = max(horizon_s, math.ceil((t3 + dt_s) / dt_s - 1e-9) * dt_s)
+    tau = np.arange(0.0, span + 0.5 * dt_s, dt_s)
+    ta, tb = np.minimum(tau, t1), np.clip(tau - t2, 0.0, t3 - t2)
+    s = np.where(tau < t1, s0_m + v0_mps * ta + 0.5 * accel_mps2 * ta ** 2,
+                 np.where(tau < t2, s1 + v_c * (tau - t1),
+                          s2 + v_c * tb - 0.5 * decel_mps2 * tb ** 2))
+    v = np.where(tau < t1, v0_mps + accel_mps2 * tau,
+                 np.where(tau < t2, v_c, np.maximum(v_c - decel_mps2 * (tau - t2), 0.0)))
+    a = np.where(tau < t1, accel_mps2, np.where(tau < t2, 0.0,
+                                                np.where(tau < t3, -decel_mps2, 0.0)))
+    x, y, yaw = place(tau, s, v)
+    return Trajectory(t0_s + tau, x, y, yaw, v, a)
+
+
 def step_reach_m(v_mps: float, dt_s: float, limits: VehicleLimits) -> float:
     """The farthest the ego may move in one step of `dt_s` from speed `v_mps` (full
     acceleration, the limits' slack, and `_STEP_TOLERANCE_M`) [m]."""

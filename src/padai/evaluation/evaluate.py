@@ -22,7 +22,8 @@ successful episode to average is null):
     scenario        scenario name (the file's `name`)
     scenario_file   path of the scenario file that was run
     planner         registered planner name
-    checkpoint      path given with --checkpoint, or null
+    checkpoint      path given with --checkpoint (or the shipped policy's, for padai without
+                    one: models/<scenario>/policy.pt), or null
     gate            whether the planner ran behind the safety gate (absent in older files)
     episodes, seed  number of episodes, base seed
     seed_rule       the rule above, as text
@@ -56,7 +57,7 @@ import os
 import platform
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -65,7 +66,7 @@ import numpy as np
 
 from padai.config import ConfigError, read_text, Reader
 from padai.evaluation.rollout import mean_speed, run_episode, Summary
-from padai.planners import make_planner, Planner
+from padai.planners import checkpoint_or_shipped, make_planner, Planner
 from padai.planners.gated import GatedPlanner
 from padai.progress import Progress
 from padai.sim.simulator import Simulator
@@ -193,6 +194,8 @@ def evaluate(config: EvalConfig) -> dict:
     if config.workers < 1:
         raise ValueError(f'workers: expected at least 1, got {config.workers}')
     scenario = load_scenario(config.scenario)
+    config = replace(config, checkpoint=checkpoint_or_shipped(config.planner, config.checkpoint,
+                                                              scenario.name))
     planner = build_planner(config.planner, config.checkpoint, config.gate)  # fails here
     jobs = episode_jobs(scenario.mode_names, config.episodes, config.seed)
     workers = min(config.workers, len(jobs))

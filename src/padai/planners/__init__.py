@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from padai.planners.base import Planner
 from padai.planners.constant_speed import ConstantSpeedPlanner
@@ -78,6 +79,24 @@ def describe_planners() -> str:
     return '; '.join(f'{name}: {r.description}' for name, r in PLANNERS.items())
 
 
+def checkpoint_or_shipped(name: str, checkpoint: str | None, scenario: str) -> str | None:
+    """`checkpoint`, or for a planner that needs one and got none the shipped policy of the
+    scenario called `scenario` (`padai.shipped`), as a path relative to the working directory
+    where it lies below it; ValueError naming the models folder where there is none."""
+    if checkpoint is not None or not registered(name).needs_checkpoint:
+        return checkpoint
+    from padai.shipped import models_dir, shipped_policy
+
+    policy = shipped_policy(scenario)
+    if policy is None:
+        raise ValueError(f'planner {name!r}: no shipped policy for {scenario} in {models_dir()}; '
+                         f'give --checkpoint PATH')
+    try:
+        return str(policy.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:  # not below the working directory
+        return str(policy)
+
+
 def make_planner(name: str, checkpoint: str | None = None) -> Planner:
     """A planner by its registered name.
 
@@ -92,5 +111,6 @@ def make_planner(name: str, checkpoint: str | None = None) -> Planner:
     return planner.factory()
 
 
-__all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'Registered', 'describe_planners',
+__all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'Registered', 'checkpoint_or_shipped',
+           'describe_planners',
            'make_planner', 'registered', 'sees_ground_truth']

@@ -226,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     planner_option(p, required=True)
     config = 'padai.evaluation.evaluate:EvalConfig'  # where these options' defaults live
     field_option(p, '--checkpoint', owner=f'{config}.checkpoint',
-                 help='learned weights, for planners that take them')
+                 help='learned weights, for planners that take them (a planner that needs '
+                 'them, padai, gets the shipped policy of the scenario without it)')
     field_option(p, '--episodes', type=int, owner=f'{config}.episodes',
                  help='episodes, modes cycled evenly')
     field_option(p, '--seed', type=int, owner=f'{config}.seed',

@@ -1,0 +1,41 @@
+"""The scenario variants (issue 14's robustness set): loadable, written by their script, and
+different from their base scenario in what the script says."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from padai.sim.simulator import Simulator
+from padai.world.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location('make_variants', ROOT / 'scripts/make_variants.py')
+make_variants = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(make_variants)
+
+
+def test_every_variant_file_is_what_the_script_writes():
+    files = sorted(p.stem for p in (make_variants.SCENARIOS / 'variants').glob('*.yaml'))
+    assert files == sorted(make_variants.VARIANTS)
+    for name in files:
+        text = (make_variants.SCENARIOS / 'variants' / f'{name}.yaml').read_text()
+        assert text == make_variants.variant_text(name), f'{name}: run scripts/make_variants.py'
+
+
+@pytest.mark.parametrize('name', sorted(make_variants.VARIANTS))
+def test_a_variant_loads_runs_and_differs_from_its_base(name):
+    """Same modes as its base; with its name, description and file set to the base's it is
+    still another scenario (the changes took), and an episode of it runs."""
+    from dataclasses import replace
+
+    from padai.evaluation.rollout import run_episode
+    from padai.planners import make_planner
+
+    variant = load_scenario(f'variants/{name}')
+    base = load_scenario(make_variants.VARIANTS[name][0])
+    assert variant.name == name and variant.mode_names == base.mode_names
+    assert replace(variant, name=base.name, description=base.description, file=base.file) != base
+    record = run_episode(Simulator(variant), make_planner('rsa'), variant.mode_names[-1], 1000,
+                         until_s=3.0)
+    assert len(record.steps) == 31
