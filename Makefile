@@ -79,7 +79,8 @@ variants: setup
 	    padai eval --scenario variants/$$v --planner $$p $$ckpt --episodes $(VARIANT_EPISODES) \
 	      --seed 1000 --workers $(BASELINE_WORKERS) --json $(VARIANT_DIR)/$$v-$$p.json || exit 1; \
 	  done; done; \
-	padai report $(VARIANT_DIR)/*.json -o $(VARIANT_DIR)/report
+	padai report $(VARIANT_DIR)/*.json -o $(VARIANT_DIR)/report && \
+	python scripts/variants_table.py -o $(VARIANT_DIR)/table.md
 
 # The safety gate's table (docs/safety_gate.md): EMP and constant speed behind the gate
 # in-process (padai eval --gate), and the outside example planner (examples/lane_follower.py)

@@ -79,9 +79,17 @@ VARIANTS = {
     ]),
 }
 
+# Validation variants (variants/validation/): for choosing checkpoints of runs trained across
+# sensors, on seeds from 2000, so that no choice is made on the variants above.
+VALIDATION = {
+    'crossroad_sensor_42': ('crossroad', 'a 42 m sensor range (80 m), for validation', [
+        ('  range_m: 80.0\n', '  range_m: 42.0\n'),
+    ]),
+}
+
 
 def variant_text(name: str) -> str:
-    base, what, changes = VARIANTS[name]
+    base, what, changes = {**VARIANTS, **VALIDATION}[name]
     text = (SCENARIOS / f'{base}.yaml').read_text()
     for old, new in changes:
         if old not in text:
@@ -95,9 +103,11 @@ def variant_text(name: str) -> str:
 def main() -> None:
     out = SCENARIOS / 'variants'
     out.mkdir(exist_ok=True)
-    for name in VARIANTS:
-        (out / f'{name}.yaml').write_text(variant_text(name))
-        print(f'wrote {out / name}.yaml')
+    (out / 'validation').mkdir(exist_ok=True)
+    for name in [*VARIANTS, *VALIDATION]:
+        path = out / ('validation' if name in VALIDATION else '') / f'{name}.yaml'
+        path.write_text(variant_text(name))
+        print(f'wrote {path}')
 
 
 if __name__ == '__main__':

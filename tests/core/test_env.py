@@ -260,3 +260,26 @@ def test_time_cost_is_charged_per_second_on_every_step():
         assert i0['reward_terms']['time'] == 0.0
         assert i1['reward_terms']['time'] == pytest.approx(-0.1 * 1.0)  # one 1 s step
         assert r1 == pytest.approx(r0 - 0.1)
+
+
+def test_sensor_ranges_give_one_simulator_each_drawn_at_reset():
+    """`sensor_ranges_m`: a simulator per range, one drawn at each reset (the same for the same
+    seed); without it, one simulator with the scenario's own range and the draws of before."""
+    env = PadaiEnv(EnvConfig(scenario='crossroad', sensor_ranges_m=(40.0, 80.0)))
+    assert [s.perception.range_m for s in env.sims] == [40.0, 80.0]
+    assert env.sims[1].scenario is env.scenario  # the scenario's own range: the same file
+    drawn = []
+    for k in range(12):
+        env.reset(seed=k)
+        drawn.append(env.sim.perception.range_m)
+        region = env._obs.visible_region
+        reach = np.linalg.norm(region - env._obs.sensor_xy, axis=1).max()
+        assert reach <= env.sim.perception.range_m + 1e-6
+    assert set(drawn) == {40.0, 80.0}
+    again = PadaiEnv(EnvConfig(scenario='crossroad', sensor_ranges_m=(40.0, 80.0)))
+    assert [again.reset(seed=k)[1]['sim_seed'] for k in range(3)] == \
+        [env.reset(seed=k)[1]['sim_seed'] for k in range(3)]
+    plain = PadaiEnv(EnvConfig(scenario='crossroad'))
+    assert len(plain.sims) == 1 and plain.sim.perception.range_m == 80.0
+    with pytest.raises(ValueError, match='sensor_ranges_m'):
+        EnvConfig(sensor_ranges_m=(0.0,))

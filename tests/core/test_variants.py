@@ -21,6 +21,10 @@ def test_every_variant_file_is_what_the_script_writes():
     for name in files:
         text = (make_variants.SCENARIOS / 'variants' / f'{name}.yaml').read_text()
         assert text == make_variants.variant_text(name), f'{name}: run scripts/make_variants.py'
+    for name in make_variants.VALIDATION:
+        text = (make_variants.SCENARIOS / 'variants/validation' / f'{name}.yaml').read_text()
+        assert text == make_variants.variant_text(name), f'{name}: run scripts/make_variants.py'
+        assert load_scenario(f'variants/validation/{name}').name == name
 
 
 @pytest.mark.parametrize('name', sorted(make_variants.VARIANTS))
@@ -39,3 +43,14 @@ def test_a_variant_loads_runs_and_differs_from_its_base(name):
     record = run_episode(Simulator(variant), make_planner('rsa'), variant.mode_names[-1], 1000,
                          until_s=3.0)
     assert len(record.steps) == 31
+
+
+def test_the_variants_table_has_a_row_per_variant_and_base():
+    spec = importlib.util.spec_from_file_location('variants_table',
+                                                  ROOT / 'scripts/variants_table.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = module.table().splitlines()
+    assert len(rows) == 2 + len(make_variants.VARIANTS) + 3
+    assert all(any(f'`{name}`' in row for row in rows) for name in make_variants.VARIANTS)
+    assert module.cell(ROOT / 'results/variants/missing.json') == 'not run'

@@ -73,6 +73,9 @@ class EnvConfig:
     """Arrival bias of the first episode, in [0, 1] (see `Simulator.reset`)."""
     curriculum_episodes: int = 0
     """Episodes over which the bias falls linearly to 0 (per environment instance)."""
+    sensor_ranges_m: tuple[float, ...] = ()
+    """Sensor ranges drawn from (uniformly) at reset, one simulator each: training across
+    sensors (docs/variants.md); empty: the scenario's own range only."""
 
     def __post_init__(self):
         if not 0.0 <= self.curriculum_start_bias <= 1.0:
@@ -81,6 +84,9 @@ class EnvConfig:
         if self.curriculum_episodes < 0:
             raise ValueError(f'curriculum_episodes: expected >= 0, got '
                              f'{self.curriculum_episodes}')
+        if any(not 0.0 < r <= 1000.0 for r in self.sensor_ranges_m):
+            raise ValueError(f'sensor_ranges_m: expected ranges in (0, 1000] m, got '
+                             f'{self.sensor_ranges_m}')
         if not 0.0 < self.t_exec_s <= self.smp.horizon_s:
             raise ValueError(f't_exec_s: expected a value in (0, {self.smp.horizon_s}] (the '
                              f'primitive horizon), got {self.t_exec_s}')

@@ -22,7 +22,7 @@ build one environment per worker from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -89,7 +89,14 @@ class PadaiEnv(gym.Env):
         unknown = [m for m in self.modes if m not in self.scenario.modes]
         if unknown:
             raise ValueError(f'modes: unknown in {self.scenario.name}: {", ".join(unknown)}')
-        self.sim = Simulator(self.scenario, config.perception)
+        # One simulator per sensor range (the first: the scenario's own where none is given);
+        # reset draws one when there are several.
+        self.sims = [Simulator(self.scenario if r == self.scenario.sensor.range_m else
+                               replace(self.scenario,
+                                       sensor=replace(self.scenario.sensor, range_m=r)),
+                               config.perception)
+                     for r in config.sensor_ranges_m or (self.scenario.sensor.range_m,)]
+        self.sim = self.sims[0]
         self.speed_limit_mps = route_speed_limit_mps(self.sim.road)
         self.end_conditions = EndConditions.of(self.scenario, self.speed_limit_mps)
         self.mechanism = (SafetyMechanism(predictor or ConstantVelocityPredictor(),
@@ -128,6 +135,8 @@ class PadaiEnv(gym.Env):
         mode = options.get('mode', mode)
         sim_seed = int(options.get('sim_seed', sim_seed))
         bias = float(options.get('arrival_bias', self.curriculum_bias()))
+        if len(self.sims) > 1:  # a third draw only then: the stream of other runs is the same
+            self.sim = self.sims[int(self.np_random.integers(len(self.sims)))]
         self.episode_count += 1
         self._obs = self.sim.reset(mode, sim_seed, arrival_bias=bias)
         return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias}

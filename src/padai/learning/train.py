@@ -108,6 +108,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                  help='arrival bias of hidden agents towards the ego, falling to 0')
     field_option(p, '--curriculum-episodes', type=int, owner=f'{_ENV}.curriculum_episodes',
                  help='episodes (per environment) over which the bias falls to 0')
+    field_option(p, '--sensor-ranges', dest='sensor_ranges_m', metavar='RANGE_M', type=float,
+                 nargs='+', owner=f'{_ENV}.sensor_ranges_m',
+                 help="sensor ranges [m] drawn from at each reset, one simulator each "
+                 "(training across sensors; default: the scenario's own)")
     field_option(p, '--time-cost', dest='time_cost_per_s', metavar='TIME_COST', type=float,
                  owner='padai.decision.policy_io:RewardConfig.time_cost_per_s',
                  help='reward cost per second of driving')
@@ -146,6 +150,8 @@ def env_config(args: argparse.Namespace):
     obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
     reward = replace(base.reward, **given(args, 'time_cost_per_s'))
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
+    if args.sensor_ranges_m is not None:
+        modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)
     return replace(base, scenario=args.scenario, observation=obs, reward=reward, **modes,
                    **given(args, 't_exec_s', 'use_safety', 'curriculum_start_bias',
                            'curriculum_episodes'))
