@@ -110,8 +110,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                  help='episodes (per environment) over which the bias falls to 0')
     field_option(p, '--sensor-ranges', dest='sensor_ranges_m', metavar='RANGE_M', type=float,
                  nargs='+', owner=f'{_ENV}.sensor_ranges_m',
-                 help="sensor ranges [m] drawn from at each reset, one simulator each "
-                 "(training across sensors; default: the scenario's own)")
+                 help='sensor ranges [m] drawn from at each reset, one simulator each '
+                 '(training across sensors)', show=lambda default: "the scenario's own")
     field_option(p, '--time-cost', dest='time_cost_per_s', metavar='TIME_COST', type=float,
                  owner='padai.decision.policy_io:RewardConfig.time_cost_per_s',
                  help='reward cost per second of driving')
