@@ -66,7 +66,8 @@ baselines: setup
 # Robustness beyond the three files (docs/variants.md): the scenario variants of
 # src/padai/world/scenarios/variants/ (scripts/make_variants.py writes them; training never sees
 # them), 40 episodes per variant and planner from seed 1000, Pad-AI with the shipped policy of
-# the variant's base scenario; then the table. soap_fast takes ~20 min per overtake variant.
+# the variant's base scenario; then the table and Pad-AI's figures (docs/img/variants). soap_fast
+# takes 20-60 min per overtake variant on 2 cores, the rest about 15 min.
 VARIANT_PLANNERS ?= constant_speed emp rsa soap_fast padai
 VARIANT_EPISODES ?= 40
 VARIANT_DIR ?= results/variants
@@ -79,7 +80,8 @@ variants: setup
 	    padai eval --scenario variants/$$v --planner $$p $$ckpt --episodes $(VARIANT_EPISODES) \
 	      --seed 1000 --workers $(BASELINE_WORKERS) --json $(VARIANT_DIR)/$$v-$$p.json || exit 1; \
 	  done; done; \
-	padai report $(VARIANT_DIR)/*.json -o $(VARIANT_DIR)/report && \
+	padai report $(VARIANT_DIR)/*.json --figures 0 -o $(VARIANT_DIR)/report && \
+	padai report $(VARIANT_DIR)/*-padai.json -o docs/img/variants && \
 	python scripts/variants_table.py -o $(VARIANT_DIR)/table.md
 
 # The safety gate's table (docs/safety_gate.md): EMP and constant speed behind the gate
