@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from padai.decision.safety import proper_response, SafetyConfig, SafetyMechanism, SafetyVerdict
-from padai.decision.trajectory import (check_trajectory, step_reach_m, Trajectory)
+from padai.decision.trajectory import check_trajectory, step_reach_m, Trajectory
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import Observation
 from padai.world.geometry import box_corners, pairwise_overlap

@@ -112,5 +112,4 @@ def make_planner(name: str, checkpoint: str | None = None) -> Planner:
 
 
 __all__ = ['PLANNERS', 'Planner', 'ConstantSpeedPlanner', 'Registered', 'checkpoint_or_shipped',
-           'describe_planners',
-           'make_planner', 'registered', 'sees_ground_truth']
+           'describe_planners', 'make_planner', 'registered', 'sees_ground_truth']
