@@ -10,8 +10,10 @@ PYTEST_ARGS ?=
 
 .PHONY: setup lint test test-fast demo bench baselines baselines-v1 variants gate ablations clean distclean
 
+# EXTRAS=rllib also installs the optional Ray RLlib engine (requirements-rllib.lock); CI does.
+EXTRAS ?=
 setup:
-	scripts/setup.sh
+	EXTRAS='$(EXTRAS)' scripts/setup.sh
 
 # ruff with the project's settings (pyproject.toml): 99 columns, single quotes, pyflakes.
 lint: setup

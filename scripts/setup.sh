@@ -87,6 +87,29 @@ else
   echo "$lock_hash" > "$lock_stamp"
 fi
 
+# Optional extras: EXTRAS=rllib (make setup EXTRAS=rllib) adds requirements-rllib.lock, the Ray
+# RLlib engine, on top. Without it nothing of Ray is installed and this step costs nothing.
+for extra in ${EXTRAS:-}; do
+  extra_lock="$ROOT/requirements-$extra.lock"
+  [[ -f "$extra_lock" ]] \
+    || die "EXTRAS: unknown extra '$extra' (expected one with a requirements-NAME.lock: rllib)"
+  step "Optional extra '$extra' from requirements-$extra.lock"
+  extra_hash="$(hash_of "$LOCK" "$extra_lock")"
+  extra_stamp="$VENV/.padai-extra-$extra.sha256"
+  if stamp_matches "$extra_stamp" "$extra_hash"; then
+    note 'unchanged since the last install; skipping'
+  else
+    rm -f "$extra_stamp"
+    note 'installing it (about half a minute)'
+    pip_quiet install --quiet --no-deps -r "$extra_lock" \
+      || die "pip could not install requirements-$extra.lock (see above)."
+    pip_quiet check \
+      || die "requirements-$extra.lock is incomplete or inconsistent with requirements.lock:
+       pip check (above) names what is missing; pin it there."
+    echo "$extra_hash" > "$extra_stamp"
+  fi
+done
+
 step 'Pointing the ROS wheels CMake export files at this interpreter'
 # The message wheels' *Export.cmake files name the include dirs of the machine that built them;
 # CMake refuses imported targets with missing include dirs, so colcon cannot build padai_msgs

@@ -90,6 +90,8 @@ class EvalConfig:
     seed: int = 0  # base seed: episode i runs with seed + i
     workers: int = 1  # processes running episodes in parallel
     gate: bool = False  # the planner runs behind the safety gate
+    ray: bool = False  # the workers are Ray actors (padai.evaluation.ray_eval)
+    address: str | None = None  # with ray: the cluster to join (None: a local Ray)
 
 
 def build_planner(name: str, checkpoint: str | None = None, gate: bool = False) -> Planner:
@@ -193,6 +195,8 @@ def evaluate(config: EvalConfig) -> dict:
         raise ValueError(f'episodes: expected at least 1, got {config.episodes}')
     if config.workers < 1:
         raise ValueError(f'workers: expected at least 1, got {config.workers}')
+    if config.address is not None and not config.ray:
+        raise ValueError('--address: only with --ray (the address of a Ray cluster to run on)')
     scenario = load_scenario(config.scenario)
     config = replace(config, checkpoint=checkpoint_or_shipped(config.planner, config.checkpoint,
                                                               scenario.name))
@@ -211,7 +215,13 @@ def evaluate(config: EvalConfig) -> dict:
 
     t0 = time.perf_counter()
     try:
-        if workers == 1:
+        if config.ray:
+            from padai.evaluation.ray_eval import run_on_ray
+
+            run_on_ray(scenario.file, config.planner, config.checkpoint, config.gate, jobs,
+                       workers, config.address, done)
+            results.sort(key=lambda res: res[0]['index'])
+        elif workers == 1:
             sim = Simulator(scenario)
             for job in jobs:
                 done(run_one(sim, planner, *job))

@@ -356,6 +356,23 @@ def _check_resumable(ckpt: dict, path: Path, obs_shapes: dict, policy_cfg: Polic
                          f'to resume with {norm_keys}')
 
 
+def write_checkpoint(path: Path, agent: ActorCritic, optimizer: torch.optim.Optimizer,
+                     normalizer: ObsNormalizer, cfg: PPOConfig, policy_cfg: PolicyConfig,
+                     env_meta: Mapping[str, Any] | None, obs_shapes: Mapping[str, tuple],
+                     global_step: int, update: int, last_eval: Mapping[str, float],
+                     best_eval: tuple[float, float] | None) -> Path:
+    """A training checkpoint (`padai.model.checkpoint`) of this state of a run, whichever
+    engine trained it (this loop, or RLlib's in `padai.learning.rllib_engine`)."""
+    return save_checkpoint(
+        path, model=agent.state_dict(), optimizer=optimizer.state_dict(),
+        obs_norm=normalizer.state_dict(), obs_norm_keys=list(normalizer.stats.keys()),
+        ppo_config=to_plain(asdict(cfg)), policy_config=to_plain(asdict(policy_cfg)),
+        env=to_plain(dict(env_meta or {})), obs_shapes=to_plain(dict(obs_shapes)),
+        action_dim=agent.action_dim, seed=cfg.seed, global_step=global_step, update=update,
+        torch_rng_state=torch.get_rng_state(), eval=dict(last_eval),
+        best_eval=None if best_eval is None else list(best_eval))
+
+
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -415,14 +432,9 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
         log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
 
         def checkpoint(path: Path) -> Path:
-            return save_checkpoint(
-                path, model=agent.state_dict(), optimizer=optimizer.state_dict(),
-                obs_norm=normalizer.state_dict(), obs_norm_keys=list(normalizer.stats.keys()),
-                ppo_config=to_plain(asdict(cfg)), policy_config=to_plain(asdict(policy_cfg)),
-                env=to_plain(dict(env_meta or {})), obs_shapes=to_plain(obs_shapes),
-                action_dim=action_dim, seed=cfg.seed, global_step=global_step, update=update,
-                torch_rng_state=torch.get_rng_state(), eval=dict(last_eval),
-                best_eval=None if best_eval is None else list(best_eval))
+            return write_checkpoint(path, agent, optimizer, normalizer, cfg, policy_cfg,
+                                    env_meta, obs_shapes, global_step, update, last_eval,
+                                    best_eval)
 
         def run_eval() -> dict[str, float]:
             nonlocal best_eval, last_eval

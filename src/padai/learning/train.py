@@ -53,6 +53,8 @@ _PPO = 'padai.learning.ppo:PPOConfig'
 _ENV = 'padai.decision.policy_io:EnvConfig'
 _PRETRAIN = 'padai.learning.teacher:PretrainConfig'
 _OBS = 'padai.perception.vectors:ObservationConfig'
+_RAY = 'padai.learning.rllib_engine:RayConfig'
+ENGINES = ('local', 'rllib')
 
 # Options that set a PPOConfig field: (flag, field, type, help).
 PPO_OPTIONS = (
@@ -85,6 +87,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--overwrite', action='store_true', help='delete the run files in --out '
                    '(scalars.csv, tb/ event files, checkpoints, the curve, config.json) first '
                    '(default: refuse a folder that holds a run)')
+    e = p.add_argument_group('engine (padai.learning.rllib_engine)')
+    e.add_argument('--engine', choices=ENGINES, default='local',
+                   help="local: the project's own PPO loop; rllib: Ray RLlib's PPO (an optional "
+                   'extra: make setup EXTRAS=rllib), the same environment, policy, files and '
+                   'checkpoints (default: %(default)s)')
+    field_option(e, '--num-env-runners', type=int, owner=f'{_RAY}.num_env_runners',
+                 help='rllib: env runners as Ray actors, --num-envs split over them, 0: '
+                 'sampling in this process')
+    field_option(e, '--address', owner=f'{_RAY}.address',
+                 help="rllib: the Ray cluster to join, 'auto' (one started with ray start) or "
+                 'ray://HOST:PORT', show=lambda default: 'a local Ray')
     p.add_argument('--log-every', dest='log_every_s', type=float, default=LOG_EVERY_S,
                    metavar='SECONDS', help='off a terminal: the least time between two '
                    'progress lines, 0: one per PPO update (default: %(default)s)')
@@ -240,6 +253,15 @@ def run(args: argparse.Namespace) -> int:
 
     env_cfg = env_config(args)
     cfg = ppo_config(args)
+    if args.engine == 'rllib':
+        from padai.learning.rllib_engine import require_rllib
+
+        require_rllib()
+        if args.teacher is not None:
+            raise ConfigError('--teacher: not with --engine rllib (behaviour cloning is the '
+                              "local engine's)")
+    elif args.num_env_runners is not None or args.address is not None:
+        raise ConfigError('--num-env-runners and --address are options of --engine rllib')
     resumed = None if args.resume is None else resume_checkpoint(args.resume)
     stale = files_to_clear(args.out, args.resume, args.overwrite)
     if args.width is not None:
@@ -260,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
                                                                epochs='teacher_epochs'))
         pretrain = partial(kickstart, make_env=partial(PadaiEnv, env_cfg), config=pre,
                            seed=cfg.seed, gamma=cfg.gamma)
-    settings = {'env': to_plain(env_cfg), 'ppo': to_plain(asdict(cfg)),
+    settings = {'engine': args.engine, 'env': to_plain(env_cfg), 'ppo': to_plain(asdict(cfg)),
                 'policy': to_plain(asdict(policy_cfg)),
                 'resume': None if args.resume is None else str(args.resume),
                 'pretrain': None if pretrain is None else to_plain(pre)}
@@ -291,9 +313,20 @@ def run(args: argparse.Namespace) -> int:
         print(f'behaviour cloning the {pre.teacher} teacher ({pre.episodes} episodes) first',
               flush=True)
     try:
-        result = train(cfg, partial(PadaiEnv, env_cfg), args.out, policy_cfg,
-                       resume=args.resume, env_meta=to_plain(env_cfg), progress=on_update,
-                       pretrain=pretrain, on_step=lambda step: progress_bar().tick(step))
+        if args.engine == 'rllib':
+            from padai.learning import rllib_engine
+
+            ray_cfg = rllib_engine.RayConfig(threads=args.threads, **given(
+                args, 'num_env_runners', 'address'))
+            result = rllib_engine.train(cfg, env_cfg, args.out, policy_cfg, ray_cfg,
+                                        resume=args.resume, env_meta=to_plain(env_cfg),
+                                        progress=on_update,
+                                        on_step=lambda step: progress_bar().tick(step))
+        else:
+            result = train(cfg, partial(PadaiEnv, env_cfg), args.out, policy_cfg,
+                           resume=args.resume, env_meta=to_plain(env_cfg),
+                           progress=on_update, pretrain=pretrain,
+                           on_step=lambda step: progress_bar().tick(step))
     finally:
         if bar is not None:
             bar.close()

@@ -86,13 +86,17 @@ class ActorCritic(nn.Module):
         """Observation (batched) -> (action mean [B, A] in (-1, 1), action std [B, A],
         value [B])."""
         state = self.encoder(obs).state  # [B, C]
+        mean, logstd = self.gaussian(state)
+        return mean, logstd.exp(), self.critic(state).squeeze(-1)
+
+    def gaussian(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The actor head on encoded states [B, C]: the action mean [B, A] in (-1, 1) and the
+        log standard deviation [B, A]."""
         head = self.actor(state)  # [B, A] or [B, 2A]
         mean = torch.tanh(head[:, :self.action_dim])
         if self.state_dependent_std:
-            logstd = head[:, self.action_dim:].clamp(self.min_logstd, self.max_logstd)
-        else:
-            logstd = self.action_logstd.expand_as(mean)
-        return mean, logstd.exp(), self.critic(state).squeeze(-1)
+            return mean, head[:, self.action_dim:].clamp(self.min_logstd, self.max_logstd)
+        return mean, self.action_logstd.expand_as(mean)
 
     def act(self, obs: Mapping[str, torch.Tensor], deterministic: bool = False) -> ActOutput:
         """Sample an action (or take the mean if `deterministic`) with its log-probability,

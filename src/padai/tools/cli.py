@@ -71,7 +71,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     results = evaluate(EvalConfig(args.scenario, args.planner,
                                   **given(args, 'checkpoint', 'episodes', 'seed', 'workers',
-                                          'gate')))
+                                          'gate', 'ray', 'address')))
     print(format_summary(results))
     if args.json is not None:
         print(f'wrote {write_results(results, args.json)}')
@@ -236,6 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--gate', action='store_const', const=True, default=None,
                    help='run the planner behind the safety gate (RSS on predictions of the '
                    'agents it sees; its plans replaced by the proper response where unsafe)')
+    p.add_argument('--ray', action='store_const', const=True, default=None,
+                   help='run the --workers as Ray actors, on a local Ray or the cluster of '
+                   '--address (the optional extra: make setup EXTRAS=rllib); the same runs as '
+                   'a serial evaluation')
+    field_option(p, '--address', owner=f'{config}.address',
+                 help="with --ray: the Ray cluster to join, 'auto' or ray://HOST:PORT",
+                 show=lambda default: 'a local Ray')
     p.add_argument('--json', type=Path, default=None, help='write the results here')
     p.set_defaults(fn=cmd_eval)
 

@@ -1,0 +1,351 @@
+"""Ray RLlib as the second training engine (`padai train --engine rllib`): the same PadaiEnv,
+observation and VectorNet actor-critic, with RLlib's PPO loop, env runners as Ray actors and,
+through `address`, any Ray cluster.
+
+    padai train --engine rllib --scenario crossroad --total-steps 200000 --out runs/cr_rllib \\
+        [--num-env-runners 2] [--address auto | ray://HOST:10001]
+
+Only the loop is RLlib's. `PadaiRLModule` wraps `padai.model.ActorCritic` as a `TorchRLModule`
+on RLlib's new API stack: its action distribution inputs are the actor's (tanh mean, log
+standard deviation) for RLlib's diagonal Gaussian, its values the critic's. Every evaluation
+runs in this (the driver's) process on the learner's weights with `ppo.evaluate_policy`, the
+local engine's own evaluation, and writes the project's checkpoints (`ppo.write_checkpoint`:
+best.pt, last.pt, checkpoints/step_*.pt): the conversion from RLlib is the module's
+`ActorCritic` state dict, so `padai export`, `padai eval --planner padai` and the ROS planner
+node serve an RLlib-trained policy unchanged. `scalars.csv`, TensorBoard and the training curve
+are the local engine's, with the names RLlib has for its losses mapped onto them
+(`LOSS_NAMES`).
+
+PPOConfig -> RLlib's PPOConfig (`rllib_config`). The same: learning rate (annealed linearly to 0
+by a schedule), gamma, GAE lambda, the batch (num_envs * num_steps: num_envs environments,
+split over the env runners, each sampling num_steps per rollout), minibatch size, epochs,
+clipping range of the ratio, entropy and value-loss weights, global gradient-norm clipping,
+the seed, a time-limit truncation bootstrapped from the value of the last observation, and
+actions sampled from the unsquashed Gaussian and clipped for the environment. Different:
+- value loss: RLlib clips the squared error at `vf_clip_param` instead of clipping the value
+  change as PPO2 does (`clip_vloss`); set to VF_CLIP_PARAM, far above any squared error of
+  these returns, so it does not act;
+- advantages are standardised over the whole train batch, not per minibatch (`norm_adv`);
+- no early stop of the epochs on the approximate KL (`target_kl`): RLlib's KL term is an
+  adaptive penalty instead, switched off (`use_kl_loss=False`) as PPO's clipped objective has
+  none;
+- Adam's epsilon is torch's default 1e-8 (the local loop: 1e-5).
+Not supported (a ConfigError says so): running observation normalisation (`norm_obs`), the
+teacher's behaviour cloning. `--resume` starts from a checkpoint's weights and step count with
+a fresh optimizer (RLlib's optimizer state is not in the project's checkpoints).
+
+Ray is imported only here and only when this engine runs (`require_rllib` explains how to
+install it: `make setup EXTRAS=rllib`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from padai.config import ConfigError, from_plain, to_plain
+from padai.ray_cluster import require, start_ray
+
+ENV_NAME = 'padai'
+VF_CLIP_PARAM = 1e6  # RLlib's clip of the squared value error; see the module docstring
+# RLlib's learner results (new API stack) -> the local engine's scalar names.
+LOSS_NAMES = {'policy_loss': 'losses/policy_loss', 'vf_loss': 'losses/value_loss',
+              'entropy': 'losses/entropy', 'vf_explained_var': 'losses/explained_variance'}
+# What PadaiMetrics counts over the finished episodes (lifetime sums on the env runners).
+OUTCOMES = ('success', 'collision', 'timeout', 'offroad')
+COUNTS = ('episodes', 'steps', 'return', 'risky_steps') + OUTCOMES
+
+
+def require_rllib() -> None:
+    """ConfigError with the install command unless ray[rllib] can be imported."""
+    require('ray.rllib', '--engine rllib')
+
+
+@dataclass(frozen=True)
+class RayConfig:
+    """Where and how wide the RLlib engine runs."""
+
+    num_env_runners: int = 0
+    """Env runners as Ray actors, each sampling num_envs / num_env_runners environments
+    (0: sample in this process)."""
+    address: str | None = None
+    """Ray cluster to join ('auto': the one started on this machine with `ray start`,
+    'ray://HOST:PORT': a remote one through Ray Client); None: a local Ray of this process."""
+    threads: int = 2
+    """torch threads of the learner (and of this process's evaluation)."""
+
+
+def _make_rl_module_class():
+    """PadaiRLModule, defined once ray is importable."""
+    import torch
+    from ray.rllib.core.columns import Columns
+    from ray.rllib.core.rl_module.apis.value_function_api import ValueFunctionAPI
+    from ray.rllib.core.rl_module.torch import TorchRLModule
+
+    from padai.model import build_actor_critic, PolicyConfig
+
+    class PadaiRLModule(TorchRLModule, ValueFunctionAPI):
+        """`padai.model.ActorCritic` as an RLlib TorchRLModule. model_config: 'policy' (a
+        plain PolicyConfig) and optionally 'initial_state' (an ActorCritic state dict)."""
+
+        def setup(self):
+            shapes = {k: tuple(s.shape) for k, s in self.observation_space.spaces.items()}
+            policy = from_plain(PolicyConfig, self.model_config.get('policy', {}), 'policy')
+            self.agent = build_actor_critic(shapes, int(np.prod(self.action_space.shape)),
+                                            policy)
+            initial = self.model_config.get('initial_state')
+            if initial is not None:
+                self.agent.load_state_dict(initial)
+
+        def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+            return self._heads(self.agent.encoder(batch[Columns.OBS]).state)
+
+        def _forward_train(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+            state = self.agent.encoder(batch[Columns.OBS]).state
+            return {**self._heads(state), Columns.EMBEDDINGS: state}
+
+        def _heads(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
+            mean, logstd = self.agent.gaussian(state)
+            return {Columns.ACTION_DIST_INPUTS: torch.cat([mean, logstd], dim=-1)}
+
+        def compute_values(self, batch: dict[str, Any], embeddings: Any = None):
+            if embeddings is None:
+                embeddings = self.agent.encoder(batch[Columns.OBS]).state
+            return self.agent.critic(embeddings).squeeze(-1)
+
+    return PadaiRLModule
+
+
+def _make_metrics_class():
+    """PadaiMetrics, defined once ray is importable."""
+    from ray.rllib.callbacks.callbacks import RLlibCallback
+
+    class PadaiMetrics(RLlibCallback):
+        """Counts how the finished episodes ended (the env's info['outcome']), their returns,
+        steps and risky steps, as lifetime sums under 'padai/<count>'."""
+
+        def on_episode_end(self, *, episode, prev_episode_chunks=None, metrics_logger=None,
+                           **kwargs):
+            chunks = [*(prev_episode_chunks or []), episode]
+            infos = [info for chunk in chunks for info in chunk.get_infos()]
+            outcome = str(infos[-1].get('outcome', '')) if infos else ''
+            if outcome not in OUTCOMES:
+                outcome = 'timeout' if episode.is_truncated else ''
+            counts = {'episodes': 1, 'steps': sum(len(chunk) for chunk in chunks),
+                      'return': float(sum(chunk.get_return() for chunk in chunks)),
+                      'risky_steps': sum(bool(info.get('risky')) for info in infos),
+                      **{name: int(name == outcome) for name in OUTCOMES}}
+            for name, value in counts.items():
+                metrics_logger.log_value(f'padai/{name}', value, reduce='lifetime_sum')
+
+    return PadaiMetrics
+
+
+def _env_creator(env_context: Mapping[str, Any]):
+    from padai.learning.env import PadaiEnv
+
+    return PadaiEnv(env_context['padai'])
+
+
+def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
+                 initial_state: Mapping[str, Any] | None = None):
+    """RLlib's PPOConfig for a `padai.learning.ppo.PPOConfig` (see the module docstring)."""
+    from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    # RLlib's notes on its defaults (the new API stack, ...) are no news here.
+    logging.getLogger('ray.rllib').setLevel(logging.ERROR)
+    runners = ray_cfg.num_env_runners
+    if runners < 0:
+        raise ConfigError(f'--num-env-runners: expected 0 or more, got {runners}')
+    if cfg.num_envs % max(runners, 1):
+        raise ConfigError(f'--num-envs {cfg.num_envs}: must split evenly over '
+                          f'--num-env-runners {runners}')
+    if cfg.norm_obs:
+        raise ConfigError('--norm-obs: not with --engine rllib (the RLlib engine trains on '
+                          'raw observations)')
+    lr = ([[0, cfg.learning_rate], [cfg.total_steps, 0.0]] if cfg.anneal_lr
+          else cfg.learning_rate)
+    model_config = {'policy': to_plain(asdict(policy_cfg))}
+    if initial_state is not None:
+        model_config['initial_state'] = dict(initial_state)
+    return (RLlibPPOConfig()
+            .api_stack(enable_rl_module_and_learner=True,
+                       enable_env_runner_and_connector_v2=True)
+            .environment(ENV_NAME, env_config={'padai': env_cfg}, clip_actions=True,
+                         normalize_actions=False)
+            .env_runners(num_env_runners=runners,
+                         num_envs_per_env_runner=cfg.num_envs // max(runners, 1),
+                         rollout_fragment_length=cfg.num_steps, num_cpus_per_env_runner=1)
+            .learners(num_learners=0)
+            .training(lr=lr, gamma=cfg.gamma, lambda_=cfg.gae_lambda,
+                      train_batch_size_per_learner=cfg.batch_size,
+                      minibatch_size=cfg.minibatch_size, num_epochs=cfg.update_epochs,
+                      clip_param=cfg.clip_coef, vf_clip_param=VF_CLIP_PARAM,
+                      entropy_coeff=cfg.ent_coef, vf_loss_coeff=cfg.vf_coef,
+                      grad_clip=cfg.max_grad_norm, grad_clip_by='global_norm',
+                      use_kl_loss=False, kl_coeff=0.0)
+            .rl_module(rl_module_spec=RLModuleSpec(module_class=_make_rl_module_class(),
+                                                   model_config=model_config))
+            .callbacks(_make_metrics_class())
+            .debugging(seed=cfg.seed)
+            .reporting(metrics_num_episodes_for_smoothing=1))
+
+
+class _EpisodeCounts:
+    """charts/* of the episodes finished since the last call, from the env runners' lifetime
+    sums (PadaiMetrics)."""
+
+    def __init__(self):
+        self.seen = dict.fromkeys(COUNTS, 0.0)
+
+    def scalars(self, runner_results: Mapping[str, Any]) -> dict[str, float]:
+        now = {name: float(runner_results.get(f'padai/{name}', self.seen[name]))
+               for name in COUNTS}
+        new = {name: now[name] - self.seen[name] for name in COUNTS}
+        self.seen = now
+        if new['episodes'] <= 0:
+            return {}
+        n = new['episodes']
+        out = {'charts/episodic_return': new['return'] / n,
+               'charts/episodic_length': new['steps'] / n, 'charts/episodes': n,
+               'charts/reward': new['return'] / max(new['steps'], 1.0),
+               'charts/risky_step_rate': new['risky_steps'] / max(new['steps'], 1.0)}
+        out.update({f'charts/{name}_rate': new[name] / n for name in OUTCOMES})
+        return out
+
+
+def learner_scalars(result: Mapping[str, Any]) -> dict[str, float]:
+    """losses/* (LOSS_NAMES) from one `Algorithm.train()` result."""
+    from ray.rllib.core import DEFAULT_MODULE_ID
+
+    learner = result.get('learners', {}).get(DEFAULT_MODULE_ID, {})
+    return {name: float(learner[key]) for key, name in LOSS_NAMES.items() if key in learner}
+
+
+def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfig(),
+          resume: Path | None = None, env_meta: Mapping[str, Any] | None = None,
+          progress: Callable[[int, dict[str, float]], None] | None = None,
+          on_step: Callable[[int], None] | None = None):
+    """Train with RLlib's PPO as `padai.learning.ppo.train` does with its own loop: the same
+    arguments (an EnvConfig instead of an env factory, and where Ray runs), the same files
+    under `out_dir`, a `ppo.TrainResult`. `progress(global_step, scalars)` after every
+    RLlib iteration (one batch); `on_step(global_step)` before the first and after every
+    iteration (RLlib samples a batch in one call)."""
+    require_rllib()
+    import torch
+    from ray.rllib.core import DEFAULT_MODULE_ID
+    from ray.tune.registry import register_env
+
+    from padai.learning.env import PadaiEnv
+    from padai.learning.ppo import (_check_resumable, _crossed, evaluate_policy, TrainResult,
+                                    write_checkpoint)
+    from padai.learning.run_folder import (BEST_CHECKPOINT, CURVE_PNG, LAST_CHECKPOINT,
+                                           step_checkpoint)
+    from padai.learning.train_log import plot_training_curve, ScalarLog
+    from padai.model import build_actor_critic, ObsNormalizer
+    from padai.model.checkpoint import load_checkpoint
+
+    out_dir = Path(out_dir)
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(ray_cfg.threads)
+    eval_env = PadaiEnv(env_cfg)
+    obs_shapes = {k: tuple(s.shape) for k, s in eval_env.observation_space.spaces.items()}
+    action_dim = int(np.prod(eval_env.action_space.shape))
+    agent = build_actor_critic(obs_shapes, action_dim, policy_cfg)  # evaluation's copy
+    normalizer = ObsNormalizer(obs_shapes, keys=())
+    optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate)  # for checkpoints
+    global_step, update, best_eval, last_eval, initial_state = 0, 0, None, {}, None
+    if resume is not None:
+        ckpt = load_checkpoint(resume)
+        _check_resumable(ckpt, resume, obs_shapes, policy_cfg, [])
+        initial_state = ckpt['model']
+        global_step, update = int(ckpt['global_step']), int(ckpt['update'])
+        last_eval = dict(ckpt['eval'])
+        best_eval = None if ckpt['best_eval'] is None else tuple(ckpt['best_eval'])
+    # RLlib's schedule counts the steps of this run only: anneal over what is left.
+    run_cfg = cfg if global_step == 0 else _remaining(cfg, global_step)
+    config = rllib_config(run_cfg, env_cfg, policy_cfg, ray_cfg, initial_state)
+
+    start_ray(ray_cfg.address)
+    register_env(ENV_NAME, _env_creator)
+    algo = config.build_algo()
+    log: ScalarLog | None = None
+    try:
+        log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
+        counts = _EpisodeCounts()
+
+        def sync_weights() -> None:
+            state = algo.get_module(DEFAULT_MODULE_ID).agent.state_dict()
+            agent.load_state_dict({k: v.detach().cpu() for k, v in state.items()})
+
+        def checkpoint(path: Path) -> Path:
+            return write_checkpoint(path, agent, optimizer, normalizer, cfg, policy_cfg,
+                                    env_meta, obs_shapes, global_step, update, last_eval,
+                                    best_eval)
+
+        def run_eval() -> dict[str, float]:
+            nonlocal best_eval, last_eval
+            agent.eval()
+            last_eval = evaluate_policy(agent, normalizer, eval_env, [
+                cfg.eval_seed + k for k in range(cfg.eval_episodes)])
+            key = (last_eval['eval/success_rate'], last_eval['eval/return'])
+            if best_eval is None or key > best_eval:
+                best_eval = key
+                checkpoint(out_dir / BEST_CHECKPOINT)
+            return last_eval
+
+        start_time, start_step, sampled = time.monotonic(), global_step, 0
+        if on_step is not None:
+            on_step(global_step)
+        while global_step + cfg.batch_size <= cfg.total_steps:
+            result = algo.train()
+            runners = result.get('env_runners', {})
+            now = int(runners.get('num_env_steps_sampled_lifetime', sampled + cfg.batch_size))
+            batch, sampled = now - sampled, now
+            global_step += batch
+            update += 1
+            sync_weights()
+            sps = (global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
+            scalars = {**learner_scalars(result), **counts.scalars(runners),
+                       'charts/learning_rate': cfg.learning_rate * (
+                           1.0 - global_step / cfg.total_steps if cfg.anneal_lr else 1.0),
+                       'charts/SPS': sps}
+            at_end = global_step + cfg.batch_size > cfg.total_steps
+            if _crossed(cfg.eval_every, global_step, batch) or at_end:
+                scalars.update(run_eval())
+                if cfg.checkpoint_every == 0:
+                    checkpoint(step_checkpoint(out_dir, global_step))
+            if _crossed(cfg.checkpoint_every, global_step, batch):
+                checkpoint(step_checkpoint(out_dir, global_step))
+            log.add(global_step, scalars)
+            if on_step is not None:
+                on_step(global_step)
+            if progress is not None:
+                progress(global_step, scalars)
+        last = checkpoint(out_dir / LAST_CHECKPOINT)
+        log.close()
+        png = plot_training_curve(log.csv_path, out_dir / CURVE_PNG)
+        best = out_dir / BEST_CHECKPOINT
+        return TrainResult(global_step, last, best if best.exists() else None, log.csv_path,
+                           png, last_eval)
+    finally:
+        if log is not None:
+            log.close()
+        algo.stop()
+        eval_env.close()
+
+
+def _remaining(cfg, done_steps: int):
+    """The PPOConfig of a resumed run's rest: total_steps less what is done, the learning rate
+    where the annealing had brought it."""
+    from dataclasses import replace
+
+    lr = cfg.learning_rate * (1.0 - done_steps / cfg.total_steps if cfg.anneal_lr else 1.0)
+    return replace(cfg, total_steps=max(cfg.total_steps - done_steps, cfg.batch_size),
+                   learning_rate=lr)
