@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 variants gate ablations clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 engines variants gate ablations clean distclean
 
 # EXTRAS=rllib also installs the optional Ray RLlib engine (requirements-rllib.lock); CI does.
 EXTRAS ?=
@@ -73,6 +73,24 @@ baselines: setup
 VARIANT_PLANNERS ?= constant_speed emp rsa soap_fast padai
 VARIANT_EPISODES ?= 40
 VARIANT_DIR ?= results/variants
+# Issue 18's learning-equivalence check: the local engine and RLlib (2 env runners) train the
+# crossroad from scratch with the same configuration and budget (ENGINE_STEPS), then the last
+# checkpoint of each is evaluated on validation seeds 2000-2049; the table compares them. Needs
+# the optional extra (make setup EXTRAS=rllib). About 20 min on a 2-core machine.
+ENGINE_STEPS ?= 20480
+ENGINE_DIR ?= results/engines
+engines: setup
+	$(IN_ENV) mkdir -p $(ENGINE_DIR) && for e in local rllib; do \
+	  opts=$$([ $$e = local ] || echo "--num-env-runners 2"); \
+	  padai train --engine $$e $$opts --scenario crossroad --total-steps $(ENGINE_STEPS) \
+	    --seed 1 --eval-every 4096 --no-tensorboard --log-every 60 --out runs/eq_$$e \
+	    --overwrite || exit 1; \
+	  padai eval --scenario crossroad --planner padai --checkpoint runs/eq_$$e/last.pt \
+	    --episodes 50 --seed 2000 --workers 2 --json $(ENGINE_DIR)/$$e.json || exit 1; \
+	done; \
+	python scripts/engines_table.py --runs runs/eq_local runs/eq_rllib \
+	  --evals $(ENGINE_DIR)/local.json $(ENGINE_DIR)/rllib.json -o $(ENGINE_DIR)/table.md
+
 variants: setup
 	$(IN_ENV) mkdir -p $(VARIANT_DIR) && for f in src/padai/world/scenarios/variants/*.yaml; do \
 	  v=$$(basename $$f .yaml); \

@@ -76,8 +76,14 @@ class RayConfig:
     address: str | None = None
     """Ray cluster to join ('auto': the one started on this machine with `ray start`,
     'ray://HOST:PORT': a remote one through Ray Client); None: a local Ray of this process."""
+    num_learners: int = 0
+    """Learners as Ray actors, each updating on a share of the batch with its gradients
+    averaged (torch DDP); 0: one learner in this process."""
+    gpus_per_learner: float = 0.0
+    """GPUs per learner (with num_learners 0: whether this process's learner takes one)."""
     threads: int = 2
-    """torch threads of the learner (and of this process's evaluation)."""
+    """torch threads of this process (its learner, where num_learners is 0, and the
+    evaluation)."""
 
 
 def _make_rl_module_class():
@@ -152,23 +158,35 @@ def _env_creator(env_context: Mapping[str, Any]):
     return PadaiEnv(env_context['padai'])
 
 
-def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
-                 initial_state: Mapping[str, Any] | None = None):
-    """RLlib's PPOConfig for a `padai.learning.ppo.PPOConfig` (see the module docstring)."""
-    from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
-    # RLlib's notes on its defaults (the new API stack, ...) are no news here.
-    logging.getLogger('ray.rllib').setLevel(logging.ERROR)
+def check_settings(cfg, ray_cfg: RayConfig) -> None:
+    """ConfigError, naming the option, for settings this engine cannot run: env runners that
+    do not split --num-envs evenly, observation normalisation."""
     runners = ray_cfg.num_env_runners
     if runners < 0:
         raise ConfigError(f'--num-env-runners: expected 0 or more, got {runners}')
+    if ray_cfg.num_learners < 0:
+        raise ConfigError(f'--num-learners: expected 0 or more, got {ray_cfg.num_learners}')
+    if ray_cfg.gpus_per_learner < 0:
+        raise ConfigError(f'--gpus-per-learner: expected 0 or more, got '
+                          f'{ray_cfg.gpus_per_learner}')
     if cfg.num_envs % max(runners, 1):
         raise ConfigError(f'--num-envs {cfg.num_envs}: must split evenly over '
                           f'--num-env-runners {runners}')
     if cfg.norm_obs:
         raise ConfigError('--norm-obs: not with --engine rllib (the RLlib engine trains on '
                           'raw observations)')
+
+
+def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
+                 initial_state: Mapping[str, Any] | None = None):
+    """RLlib's PPOConfig for a `padai.learning.ppo.PPOConfig` (see the module docstring)."""
+    from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    check_settings(cfg, ray_cfg)
+    # RLlib's notes on its defaults (the new API stack, ...) are no news here.
+    logging.getLogger('ray.rllib').setLevel(logging.ERROR)
+    runners = ray_cfg.num_env_runners
     lr = ([[0, cfg.learning_rate], [cfg.total_steps, 0.0]] if cfg.anneal_lr
           else cfg.learning_rate)
     model_config = {'policy': to_plain(asdict(policy_cfg))}
@@ -182,7 +200,8 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
             .env_runners(num_env_runners=runners,
                          num_envs_per_env_runner=cfg.num_envs // max(runners, 1),
                          rollout_fragment_length=cfg.num_steps, num_cpus_per_env_runner=1)
-            .learners(num_learners=0)
+            .learners(num_learners=ray_cfg.num_learners,
+                      num_gpus_per_learner=ray_cfg.gpus_per_learner)
             .training(lr=lr, gamma=cfg.gamma, lambda_=cfg.gae_lambda,
                       train_batch_size_per_learner=cfg.batch_size,
                       minibatch_size=cfg.minibatch_size, num_epochs=cfg.update_epochs,
@@ -280,9 +299,10 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
         log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
         counts = _EpisodeCounts()
 
-        def sync_weights() -> None:
-            state = algo.get_module(DEFAULT_MODULE_ID).agent.state_dict()
-            agent.load_state_dict({k: v.detach().cpu() for k, v in state.items()})
+        def sync_weights() -> None:  # the learner's, wherever it runs
+            state = algo.learner_group.get_weights([DEFAULT_MODULE_ID])[DEFAULT_MODULE_ID]
+            agent.load_state_dict({k.removeprefix('agent.'): torch.as_tensor(v)
+                                   for k, v in state.items()})
 
         def checkpoint(path: Path) -> Path:
             return write_checkpoint(path, agent, optimizer, normalizer, cfg, policy_cfg,
@@ -303,7 +323,9 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
         start_time, start_step, sampled = time.monotonic(), global_step, 0
         if on_step is not None:
             on_step(global_step)
-        while global_step + cfg.batch_size <= cfg.total_steps:
+        # As many iterations as the local engine makes updates (RLlib's batch can be a few
+        # steps more than num_envs * num_steps: it samples whole vector steps of each runner).
+        while update < cfg.num_updates:
             result = algo.train()
             runners = result.get('env_runners', {})
             now = int(runners.get('num_env_steps_sampled_lifetime', sampled + cfg.batch_size))
@@ -316,7 +338,7 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
                        'charts/learning_rate': cfg.learning_rate * (
                            1.0 - global_step / cfg.total_steps if cfg.anneal_lr else 1.0),
                        'charts/SPS': sps}
-            at_end = global_step + cfg.batch_size > cfg.total_steps
+            at_end = update == cfg.num_updates
             if _crossed(cfg.eval_every, global_step, batch) or at_end:
                 scalars.update(run_eval())
                 if cfg.checkpoint_every == 0:

@@ -55,6 +55,7 @@ _PRETRAIN = 'padai.learning.teacher:PretrainConfig'
 _OBS = 'padai.perception.vectors:ObservationConfig'
 _RAY = 'padai.learning.rllib_engine:RayConfig'
 ENGINES = ('local', 'rllib')
+RLLIB_OPTIONS = ('num_env_runners', 'num_learners', 'gpus_per_learner', 'address')
 
 # Options that set a PPOConfig field: (flag, field, type, help).
 PPO_OPTIONS = (
@@ -95,6 +96,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     field_option(e, '--num-env-runners', type=int, owner=f'{_RAY}.num_env_runners',
                  help='rllib: env runners as Ray actors, --num-envs split over them, 0: '
                  'sampling in this process')
+    field_option(e, '--num-learners', type=int, owner=f'{_RAY}.num_learners',
+                 help='rllib: learners as Ray actors sharing each batch (torch DDP), 0: one in '
+                 'this process')
+    field_option(e, '--gpus-per-learner', type=float, owner=f'{_RAY}.gpus_per_learner',
+                 help='rllib: GPUs per learner')
     field_option(e, '--address', owner=f'{_RAY}.address',
                  help="rllib: the Ray cluster to join, 'auto' (one started with ray start) or "
                  'ray://HOST:PORT', show=lambda default: 'a local Ray')
@@ -254,14 +260,21 @@ def run(args: argparse.Namespace) -> int:
     env_cfg = env_config(args)
     cfg = ppo_config(args)
     if args.engine == 'rllib':
-        from padai.learning.rllib_engine import require_rllib
+        from padai.learning import rllib_engine
 
-        require_rllib()
+        rllib_engine.require_rllib()
+        ray_cfg = rllib_engine.RayConfig(threads=args.threads, **given(
+            args, 'num_env_runners', 'num_learners', 'gpus_per_learner', 'address'))
+        rllib_engine.check_settings(cfg, ray_cfg)
         if args.teacher is not None:
             raise ConfigError('--teacher: not with --engine rllib (behaviour cloning is the '
                               "local engine's)")
-    elif args.num_env_runners is not None or args.address is not None:
-        raise ConfigError('--num-env-runners and --address are options of --engine rllib')
+        if args.async_envs is not None:
+            raise ConfigError('--sync: not with --engine rllib (--num-env-runners 0 samples in '
+                              'this process)')
+    elif any(getattr(args, name) is not None for name in RLLIB_OPTIONS):
+        raise ConfigError('--num-env-runners, --num-learners, --gpus-per-learner and --address '
+                          'are options of --engine rllib')
     resumed = None if args.resume is None else resume_checkpoint(args.resume)
     stale = files_to_clear(args.out, args.resume, args.overwrite)
     if args.width is not None:
@@ -314,10 +327,6 @@ def run(args: argparse.Namespace) -> int:
               flush=True)
     try:
         if args.engine == 'rllib':
-            from padai.learning import rllib_engine
-
-            ray_cfg = rllib_engine.RayConfig(threads=args.threads, **given(
-                args, 'num_env_runners', 'address'))
             result = rllib_engine.train(cfg, env_cfg, args.out, policy_cfg, ray_cfg,
                                         resume=args.resume, env_meta=to_plain(env_cfg),
                                         progress=on_update,

@@ -18,7 +18,8 @@ EMP planners, the inner planner's time left out) in every scenario and the four-
 And the ROS stack in real time: sim tick -> trajectory latency over `--ros-ticks` ticks, and
 three fault runs of it (`padai.tools.faults`: the planner killed, the orchestrator stopped,
 everything killed; `--no-faults` skips them). Last,
-`padai train`'s environment steps per second on every core (`--train-steps` per run).
+`padai train`'s environment steps per second on every core (`--train-steps` per run), with
+the local engine and, where the optional extra is installed, with RLlib (1 and 2 env runners).
 """
 
 from __future__ import annotations
@@ -263,52 +264,71 @@ def _startup(stderr: str) -> str:
             if found else 'no start-up line')
 
 
-def bench_train(steps: int, cores: set[int] | None) -> None:
-    """`padai train` throughput: environment steps per second of a crossroad run with the
-    shipped configuration (8 environment processes, evaluation off), on every core, with the
-    default 2 torch threads and with 1 (the default before issue 13), back to back. The
-    figure is the trainer's own `charts/SPS` (from the first rollout to the last update)."""
+def train_engines() -> list[tuple[str, list[str]]]:
+    """The `padai train` set-ups bench_train compares: the local engine with 2 and 1 torch
+    threads, then, where the optional extra is installed, RLlib with 1 and 2 env runners."""
+    runs = [('local, --threads 2', ['--threads', '2']), ('local, --threads 1', ['--threads', '1'])]
+    try:
+        import ray.rllib  # noqa: F401
+    except ImportError:
+        return runs
+    return runs + [(f'rllib, {n} env runner{"s" * (n > 1)}',
+                    ['--engine', 'rllib', '--num-env-runners', str(n)]) for n in (1, 2)]
+
+
+def train_sps(steps: int, extra: list[str], cores: set[int] | None) -> tuple[float, float]:
+    """(env steps/s, wall time [s]) of one crossroad `padai train` run of `steps` steps, with
+    the shipped configuration and `extra` options. The rate is the trainer's own `charts/SPS`
+    (from the first rollout to the last update); the wall time has start-up and the final
+    evaluation in it. RuntimeError with the run's stderr if it fails."""
     import csv
     import subprocess
     import sys
     import tempfile
 
+    with tempfile.TemporaryDirectory(prefix='padai-bench-train-') as tmp:
+        cmd = [sys.executable, '-m', 'padai.tools.cli', 'train', '--scenario', 'crossroad',
+               '--total-steps', str(steps), '--out', f'{tmp}/run', '--eval-every', '0',
+               '--eval-episodes', '1', '--no-tensorboard', *extra]
+        t0 = time.perf_counter()
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120 + steps,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
+                              else None)
+        wall_s = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise RuntimeError(f'{" ".join(extra)}: padai train failed ({done.returncode}):\n'
+                               f'{done.stderr[-2000:]}')
+        with open(f'{tmp}/run/scalars.csv') as stream:
+            sps = [float(row['value']) for row in csv.DictReader(stream)
+                   if row['tag'] == 'charts/SPS'][-1]  # long format: step, tag, value
+    return sps, wall_s
+
+
+def bench_train(steps: int, cores: set[int] | None) -> None:
+    """`padai train` throughput: environment steps per second of a crossroad run with the
+    shipped configuration (8 environments, batch 1024, evaluation off), on every core, for
+    each of `train_engines`, back to back."""
     print(f'\npadai train, crossroad, shipped configuration, {steps} steps, all cores')
-    for threads in (2, 1):
-        with tempfile.TemporaryDirectory(prefix='padai-bench-train-') as tmp:
-            cmd = [sys.executable, '-m', 'padai.tools.cli', 'train', '--scenario', 'crossroad',
-                   '--total-steps', str(steps), '--out', f'{tmp}/run', '--eval-every', '0',
-                   '--eval-episodes', '1', '--no-tensorboard', '--threads', str(threads)]
-            t0 = time.perf_counter()
-            done = subprocess.run(cmd, capture_output=True, text=True, timeout=60 + steps,
-                                  preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
-                                  else None)
-            wall_s = time.perf_counter() - t0
-            if done.returncode != 0:
-                print(f'padai train failed ({done.returncode}):\n{done.stderr[-2000:]}')
-                return
-            with open(f'{tmp}/run/scalars.csv') as stream:
-                sps = [float(row['value']) for row in csv.DictReader(stream)
-                       if row['tag'] == 'charts/SPS'][-1]  # long format: step, tag, value
-        print(f'--threads {threads}: {sps:7.1f} env steps/s ({wall_s:.0f} s with start-up and '
-              f'the final evaluation)')
+    for label, extra in train_engines():
+        try:
+            sps, wall_s = train_sps(steps, extra, cores)
+        except RuntimeError as err:
+            print(err)
+            return
+        print(f'{label:<24} {sps:7.1f} env steps/s ({wall_s:.0f} s with start-up and the '
+              'final evaluation)')
     print('issue 13: 35-70 steps/s before it (47.7 with 1 thread, 63.3 with 2, measured back '
           'to back on 2026-12-18); target 5x')
 
 
-def run(args: argparse.Namespace) -> int:
-    """`padai bench`: every part above, in order (the options are `padai bench`'s)."""
-    cores = None
-    if hasattr(os, 'sched_setaffinity'):
-        cores = os.sched_getaffinity(0)
-        os.sched_setaffinity(0, {sorted(cores)[0]})
-    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
-          f'python {platform.python_version()}, numpy {np.__version__}; pinned to one core')
+def bench_simulator(episodes: int) -> None:
+    """Simulator steps per second and visibility latency in every shipped scenario and the
+    four-agent crossroad, `episodes` per mode."""
     rows = []
     for name in ('overtake', 't_intersection', 'crossroad'):
         sc = load_scenario(name)
-        rows.append((f'{name} (all modes)', bench_scenario(sc, sc.mode_names, args.episodes)))
-    four = bench_scenario(crossroad_four_agents(), ('four',), args.episodes)
+        rows.append((f'{name} (all modes)', bench_scenario(sc, sc.mode_names, episodes)))
+    four = bench_scenario(crossroad_four_agents(), ('four',), episodes)
     rows.append(('crossroad, four agents', four))
     head = (f'{"scenario":<26} {"steps":>6} {"agents":>6} {"steps/s":>8} {"step p50":>9} '
             f'{"step p99":>9} {"vis p50":>8} {"vis p99":>8} {"plan":>7}')
@@ -319,16 +339,34 @@ def run(args: argparse.Namespace) -> int:
               f'{r["step_p50_ms"]:>7.3f}ms {r["step_p99_ms"]:>7.3f}ms {r["vis_p50_ms"]:>6.3f}ms '
               f'{r["vis_p99_ms"]:>6.3f}ms {r["plan_ms"]:>5.2f}ms')
     print('targets: >= 2000 steps/s in the crossroad with four agents; visibility p50 < 0.5 ms')
-    bench_env(args.env_steps)
-    bench_planners(args.eval_episodes)
-    bench_padai(args.eval_episodes, args.padai_checkpoint)
-    bench_gate(args.eval_episodes)
-    if args.ros_ticks > 0:
+
+
+def run(args: argparse.Namespace) -> int:
+    """`padai bench`: every part above, in order (the options are `padai bench`'s)."""
+    cores = None
+    if hasattr(os, 'sched_setaffinity'):
+        cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {sorted(cores)[0]})
+    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
+          f'python {platform.python_version()}, numpy {np.__version__}; pinned to one core')
+    parts = set(args.only or ('sim', 'env', 'planners', 'padai', 'gate', 'ros', 'faults',
+                              'train'))
+    if 'sim' in parts:
+        bench_simulator(args.episodes)
+    if 'env' in parts:
+        bench_env(args.env_steps)
+    if 'planners' in parts:
+        bench_planners(args.eval_episodes)
+    if 'padai' in parts:
+        bench_padai(args.eval_episodes, args.padai_checkpoint)
+    if 'gate' in parts:
+        bench_gate(args.eval_episodes)
+    if 'ros' in parts and args.ros_ticks > 0:
         bench_ros_realtime(args.ros_ticks, cores)
-    if args.faults:
+    if 'faults' in parts and args.faults:
         from padai.tools.faults import bench_faults
 
         bench_faults(cores=cores)
-    if args.train_steps > 0:
+    if 'train' in parts and args.train_steps > 0:
         bench_train(args.train_steps, cores)
     return 0

@@ -164,6 +164,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+# The parts of `padai bench`, in the order it runs them (padai.tools.bench.run).
+BENCH_PARTS = ('sim', 'env', 'planners', 'padai', 'gate', 'ros', 'faults', 'train')
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from padai.tools.bench import run
 
@@ -339,7 +343,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='skip the fault runs of the real-time ROS stack (padai.tools.faults)')
     p.add_argument('--train-steps', type=int, default=3072,
                    help='environment steps of each `padai train` throughput run, on every '
-                   'core, with 2 and with 1 torch thread (0: skip them)')
+                   'core: the local engine with 2 and 1 torch threads, RLlib with 1 and 2 env '
+                   'runners where the optional extra is installed (0: skip them)')
+    p.add_argument('--only', nargs='+', choices=BENCH_PARTS, default=None, metavar='PART',
+                   help=f'run only these parts, of {", ".join(BENCH_PARTS)} (default: all)')
     p.add_argument('--padai-checkpoint', default=None,
                    help='policy of the padai planner timings (default: the shipped ones)')
     p.set_defaults(fn=cmd_bench)
