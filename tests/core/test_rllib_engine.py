@@ -101,6 +101,19 @@ def test_rllib_policy_is_served_by_export_and_eval(rllib_runs, tmp_path):
 
 @pytest.mark.slow
 @needs_ray
+def test_two_learner_actors_train_a_policy_the_project_serves(tmp_path):
+    """--num-learners 2: torch DDP over two Ray actors; the weights come back from them."""
+    out = tmp_path / 'run'
+    done = padai('train', '--engine', 'rllib', '--num-learners', '2', *TINY, '--out', str(out))
+    assert done.returncode == 0, done.stderr[-3000:]
+    ckpt = load_checkpoint(out / 'last.pt')
+    check_policy(ckpt, out / 'last.pt')
+    init = _fresh_weights(width=16)
+    assert ckpt['model'].keys() == init.keys()
+
+
+@pytest.mark.slow
+@needs_ray
 def test_rl_module_computes_what_the_actor_critic_does():
     from ray.rllib.core.columns import Columns
     from ray.rllib.core.distribution.torch.torch_distribution import TorchDiagGaussian
@@ -157,6 +170,8 @@ def test_eval_on_ray_gives_the_serial_runs(tmp_path):
     (('--num-env-runners', '-1'), '--num-env-runners: expected 0 or more, got -1'),
     (('--teacher', 'overtake'), '--teacher: not with --engine rllib (behaviour cloning is '
      "the local engine's)"),
+    (('--num-learners', '3'), '--num-learners 3: must divide the minibatch of 16 samples '
+     '(each learner takes an equal share of every minibatch)'),
     (('--sync',), '--sync: not with --engine rllib (--num-env-runners 0 samples in this '
      'process)'),
 ])
@@ -165,6 +180,22 @@ def test_rllib_settings_it_cannot_run_are_refused(tmp_path, options, message):
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [f'padai train: error: {message}'], done.stderr
     assert not (tmp_path / 'run').exists()  # refused before anything was written
+
+
+@pytest.mark.slow
+@needs_ray
+def test_a_run_larger_than_the_ray_cluster_is_refused(tmp_path):
+    out = tmp_path / 'run'
+    out.mkdir()
+    (out / 'last.pt').write_bytes(b'an earlier run')
+    done = padai('train', '--engine', 'rllib', *TINY, '--num-envs', '64', '--total-steps',
+                 '1024', '--num-env-runners', '64', '--out', str(out), '--overwrite')
+    assert done.returncode == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith('padai train: error: the Ray cluster has ') and last.endswith(
+        'CPUs, the run asks for 64 (--num-env-runners 64, --num-learners 0, '
+        '--gpus-per-learner 0)'), done.stderr
+    assert (out / 'last.pt').read_bytes() == b'an earlier run'  # refused before --overwrite
 
 
 def test_ray_options_need_their_engine(tmp_path):

@@ -172,6 +172,11 @@ def check_settings(cfg, ray_cfg: RayConfig) -> None:
     if cfg.num_envs % max(runners, 1):
         raise ConfigError(f'--num-envs {cfg.num_envs}: must split evenly over '
                           f'--num-env-runners {runners}')
+    learners = max(ray_cfg.num_learners, 1)
+    if cfg.minibatch_size % learners:
+        raise ConfigError(f'--num-learners {ray_cfg.num_learners}: must divide the minibatch '
+                          f'of {cfg.minibatch_size} samples (each learner takes an equal share '
+                          'of every minibatch)')
     if cfg.norm_obs:
         raise ConfigError('--norm-obs: not with --engine rllib (the RLlib engine trains on '
                           'raw observations)')
@@ -186,7 +191,7 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
     check_settings(cfg, ray_cfg)
     # RLlib's notes on its defaults (the new API stack, ...) are no news here.
     logging.getLogger('ray.rllib').setLevel(logging.ERROR)
-    runners = ray_cfg.num_env_runners
+    runners, learners = ray_cfg.num_env_runners, max(ray_cfg.num_learners, 1)
     lr = ([[0, cfg.learning_rate], [cfg.total_steps, 0.0]] if cfg.anneal_lr
           else cfg.learning_rate)
     model_config = {'policy': to_plain(asdict(policy_cfg))}
@@ -203,8 +208,9 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
             .learners(num_learners=ray_cfg.num_learners,
                       num_gpus_per_learner=ray_cfg.gpus_per_learner)
             .training(lr=lr, gamma=cfg.gamma, lambda_=cfg.gae_lambda,
-                      train_batch_size_per_learner=cfg.batch_size,
-                      minibatch_size=cfg.minibatch_size, num_epochs=cfg.update_epochs,
+                      train_batch_size_per_learner=cfg.batch_size // learners,
+                      minibatch_size=cfg.minibatch_size // learners,
+                      num_epochs=cfg.update_epochs,
                       clip_param=cfg.clip_coef, vf_clip_param=VF_CLIP_PARAM,
                       entropy_coeff=cfg.ent_coef, vf_loss_coeff=cfg.vf_coef,
                       grad_clip=cfg.max_grad_norm, grad_clip_by='global_norm',
@@ -214,6 +220,24 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
             .callbacks(_make_metrics_class())
             .debugging(seed=cfg.seed)
             .reporting(metrics_num_episodes_for_smoothing=1))
+
+
+def check_resources(ray_cfg: RayConfig) -> None:
+    """ConfigError unless the Ray cluster has the CPUs and GPUs the run asks for (one CPU per
+    env runner and per learner actor without a GPU), which Ray would otherwise wait for
+    without end."""
+    import ray
+
+    have = ray.cluster_resources()
+    learner_gpus = ray_cfg.gpus_per_learner * max(ray_cfg.num_learners, 1)
+    cpus = ray_cfg.num_env_runners + (ray_cfg.num_learners if ray_cfg.gpus_per_learner == 0
+                                      else 0)
+    for name, want in (('CPU', cpus), ('GPU', learner_gpus)):
+        if want > have.get(name, 0.0):
+            raise ConfigError(
+                f'the Ray cluster has {have.get(name, 0.0):g} {name}s, the run asks for '
+                f'{want:g} (--num-env-runners {ray_cfg.num_env_runners}, --num-learners '
+                f'{ray_cfg.num_learners}, --gpus-per-learner {ray_cfg.gpus_per_learner:g})')
 
 
 class _EpisodeCounts:
@@ -292,6 +316,7 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
     config = rllib_config(run_cfg, env_cfg, policy_cfg, ray_cfg, initial_state)
 
     start_ray(ray_cfg.address)
+    check_resources(ray_cfg)
     register_env(ENV_NAME, _env_creator)
     algo = config.build_algo()
     log: ScalarLog | None = None

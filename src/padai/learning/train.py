@@ -284,6 +284,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         policy_cfg = PolicyConfig()
     PadaiEnv(env_cfg).close()  # fail here, in this process, on a bad scenario or mode
+    if args.engine == 'rllib':  # Ray up, and enough of it, before a file is touched
+        rllib_engine.start_ray(ray_cfg.address)
+        rllib_engine.check_resources(ray_cfg)
     torch.set_num_threads(args.threads)
     clear_run(args.out, stale)  # only once every setting has been checked
     args.out.mkdir(parents=True, exist_ok=True)
