@@ -53,7 +53,7 @@ def rllib_runs(tmp_path_factory):
 def test_rllib_run_writes_the_projects_files(rllib_runs):
     out = rllib_runs[0]
     for name in ('last.pt', 'best.pt', 'scalars.csv', 'training_curve.png', 'config.json',
-                 'checkpoints/step_000000064.pt'):
+                 'checkpoints/step_000000064.pt', 'rllib/rllib_checkpoint.json'):
         assert (out / name).is_file(), name
     assert json.loads((out / 'config.json').read_text())['engine'] == 'rllib'
     ckpt = load_checkpoint(out / 'last.pt')
@@ -83,6 +83,23 @@ def _fresh_weights(width: int) -> dict:
     shapes = {k: s for k, (s, _) in observation_shapes(EnvConfig().observation).items()}
     torch.manual_seed(1)
     return build_actor_critic(shapes, 2, PolicyConfig(width=width)).state_dict()
+
+
+@pytest.mark.slow
+def test_rllibs_own_checkpoint_converts_to_the_same_policy(rllib_runs, tmp_path):
+    run = rllib_runs[0]
+    assert (run / 'rllib' / 'learner_group').is_dir()  # Algorithm.save_to_path's layout
+    out = tmp_path / 'converted.pt'
+    done = padai('convert-rllib', str(run / 'rllib'), '-o', str(out))
+    assert done.returncode == 0, done.stderr
+    converted, last = load_checkpoint(out), load_checkpoint(run / 'last.pt')
+    check_policy(converted, out)
+    assert converted['model'].keys() == last['model'].keys()
+    assert all(torch.equal(converted['model'][k], last['model'][k]) for k in last['model'])
+    for key in ('env', 'policy_config', 'obs_shapes', 'action_dim', 'obs_norm_keys'):
+        assert converted[key] == last[key], key
+    done = padai('convert-rllib', str(tmp_path), '-o', str(tmp_path / 'x.pt'))
+    assert done.returncode == 2 and f'{tmp_path}: not an RLlib checkpoint' in done.stderr
 
 
 @pytest.mark.slow
@@ -121,16 +138,15 @@ def test_rl_module_computes_what_the_actor_critic_does():
     from padai.decision.policy_io import EnvConfig
     from padai.learning.env import PadaiEnv
     from padai.learning.ppo import stack_obs
-    from padai.learning.rllib_engine import _make_rl_module_class
+    from padai.learning.rllib_module import PadaiRLModule
     from padai.model import obs_to_torch
 
     env = PadaiEnv(EnvConfig(scenario='crossroad'))
     weights = _fresh_weights(width=16)
     weights['action_logstd'] = torch.tensor([-0.3, 0.2])
-    module = _make_rl_module_class()(observation_space=env.observation_space,
-                                     action_space=env.action_space,
-                                     model_config={'policy': {'width': 16},
-                                                   'initial_state': weights})
+    module = PadaiRLModule(observation_space=env.observation_space,
+                           action_space=env.action_space,
+                           model_config={'policy': {'width': 16}, 'initial_state': weights})
     observations = [env.reset(seed=s)[0] for s in range(3)]
     batch = {Columns.OBS: obs_to_torch(stack_obs(observations))}
     actions = torch.tensor([[0.1, -0.4], [1.3, 0.0], [-0.7, 0.9]])

@@ -72,13 +72,16 @@ def test_out_holding_a_run_is_refused(tmp_path, capsys, name):
 def test_overwrite_clears_only_the_trainers_files(trained, tmp_path, capsys):
     out = tmp_path / 'run'
     shutil.copytree(trained[0], out)
-    stale = [out / 'checkpoints' / 'step_000099999.pt', out / 'tb' / 'events.out.tfevents.0.h']
+    stale = [out / 'checkpoints' / 'step_000099999.pt', out / 'tb' / 'events.out.tfevents.0.h',
+             out / 'rllib' / 'learner_group' / 'learner' / 'state.pkl',
+             out / 'rllib' / 'rllib_checkpoint.json']  # an RLlib run's own checkpoint
     for path in stale:
-        path.parent.mkdir(exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text('stale\n')
     (out / 'notes.txt').write_text('mine\n')
     assert train_cli(*TWO_UPDATES, '--total-steps', '32', '--out', str(out), '--overwrite') == 0
     assert not any(path.exists() for path in stale) and not (out / 'tb').exists()
+    assert not (out / 'rllib').exists()  # its folders too, however deep
     assert (out / 'notes.txt').read_text() == 'mine\n'
     assert sorted(p.name for p in (out / 'checkpoints').iterdir()) == ['step_000000032.pt']
     steps, _ = read_scalars(out / 'scalars.csv')['losses/value_loss']

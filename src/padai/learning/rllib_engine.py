@@ -56,9 +56,6 @@ VF_CLIP_PARAM = 1e6  # RLlib's clip of the squared value error; see the module d
 # RLlib's learner results (new API stack) -> the local engine's scalar names.
 LOSS_NAMES = {'policy_loss': 'losses/policy_loss', 'vf_loss': 'losses/value_loss',
               'entropy': 'losses/entropy', 'vf_explained_var': 'losses/explained_variance'}
-# What PadaiMetrics counts over the finished episodes (lifetime sums on the env runners).
-OUTCOMES = ('success', 'collision', 'timeout', 'offroad')
-COUNTS = ('episodes', 'steps', 'return', 'risky_steps') + OUTCOMES
 
 
 def require_rllib() -> None:
@@ -84,72 +81,6 @@ class RayConfig:
     threads: int = 2
     """torch threads of this process (its learner, where num_learners is 0, and the
     evaluation)."""
-
-
-def _make_rl_module_class():
-    """PadaiRLModule, defined once ray is importable."""
-    import torch
-    from ray.rllib.core.columns import Columns
-    from ray.rllib.core.rl_module.apis.value_function_api import ValueFunctionAPI
-    from ray.rllib.core.rl_module.torch import TorchRLModule
-
-    from padai.model import build_actor_critic, PolicyConfig
-
-    class PadaiRLModule(TorchRLModule, ValueFunctionAPI):
-        """`padai.model.ActorCritic` as an RLlib TorchRLModule. model_config: 'policy' (a
-        plain PolicyConfig) and optionally 'initial_state' (an ActorCritic state dict)."""
-
-        def setup(self):
-            shapes = {k: tuple(s.shape) for k, s in self.observation_space.spaces.items()}
-            policy = from_plain(PolicyConfig, self.model_config.get('policy', {}), 'policy')
-            self.agent = build_actor_critic(shapes, int(np.prod(self.action_space.shape)),
-                                            policy)
-            initial = self.model_config.get('initial_state')
-            if initial is not None:
-                self.agent.load_state_dict(initial)
-
-        def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
-            return self._heads(self.agent.encoder(batch[Columns.OBS]).state)
-
-        def _forward_train(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
-            state = self.agent.encoder(batch[Columns.OBS]).state
-            return {**self._heads(state), Columns.EMBEDDINGS: state}
-
-        def _heads(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
-            mean, logstd = self.agent.gaussian(state)
-            return {Columns.ACTION_DIST_INPUTS: torch.cat([mean, logstd], dim=-1)}
-
-        def compute_values(self, batch: dict[str, Any], embeddings: Any = None):
-            if embeddings is None:
-                embeddings = self.agent.encoder(batch[Columns.OBS]).state
-            return self.agent.critic(embeddings).squeeze(-1)
-
-    return PadaiRLModule
-
-
-def _make_metrics_class():
-    """PadaiMetrics, defined once ray is importable."""
-    from ray.rllib.callbacks.callbacks import RLlibCallback
-
-    class PadaiMetrics(RLlibCallback):
-        """Counts how the finished episodes ended (the env's info['outcome']), their returns,
-        steps and risky steps, as lifetime sums under 'padai/<count>'."""
-
-        def on_episode_end(self, *, episode, prev_episode_chunks=None, metrics_logger=None,
-                           **kwargs):
-            chunks = [*(prev_episode_chunks or []), episode]
-            infos = [info for chunk in chunks for info in chunk.get_infos()]
-            outcome = str(infos[-1].get('outcome', '')) if infos else ''
-            if outcome not in OUTCOMES:
-                outcome = 'timeout' if episode.is_truncated else ''
-            counts = {'episodes': 1, 'steps': sum(len(chunk) for chunk in chunks),
-                      'return': float(sum(chunk.get_return() for chunk in chunks)),
-                      'risky_steps': sum(bool(info.get('risky')) for info in infos),
-                      **{name: int(name == outcome) for name in OUTCOMES}}
-            for name, value in counts.items():
-                metrics_logger.log_value(f'padai/{name}', value, reduce='lifetime_sum')
-
-    return PadaiMetrics
 
 
 def _env_creator(env_context: Mapping[str, Any]):
@@ -194,7 +125,9 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
     runners, learners = ray_cfg.num_env_runners, max(ray_cfg.num_learners, 1)
     lr = ([[0, cfg.learning_rate], [cfg.total_steps, 0.0]] if cfg.anneal_lr
           else cfg.learning_rate)
-    model_config = {'policy': to_plain(asdict(policy_cfg))}
+    from padai.learning.rllib_module import PadaiMetrics, PadaiRLModule
+
+    model_config = {'policy': to_plain(asdict(policy_cfg)), 'env': to_plain(env_cfg)}
     if initial_state is not None:
         model_config['initial_state'] = dict(initial_state)
     return (RLlibPPOConfig()
@@ -215,9 +148,9 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
                       entropy_coeff=cfg.ent_coef, vf_loss_coeff=cfg.vf_coef,
                       grad_clip=cfg.max_grad_norm, grad_clip_by='global_norm',
                       use_kl_loss=False, kl_coeff=0.0)
-            .rl_module(rl_module_spec=RLModuleSpec(module_class=_make_rl_module_class(),
+            .rl_module(rl_module_spec=RLModuleSpec(module_class=PadaiRLModule,
                                                    model_config=model_config))
-            .callbacks(_make_metrics_class())
+            .callbacks(PadaiMetrics)
             .debugging(seed=cfg.seed)
             .reporting(metrics_num_episodes_for_smoothing=1))
 
@@ -245,9 +178,13 @@ class _EpisodeCounts:
     sums (PadaiMetrics)."""
 
     def __init__(self):
+        from padai.learning.rllib_module import COUNTS
+
         self.seen = dict.fromkeys(COUNTS, 0.0)
 
     def scalars(self, runner_results: Mapping[str, Any]) -> dict[str, float]:
+        from padai.learning.rllib_module import COUNTS, OUTCOMES
+
         now = {name: float(runner_results.get(f'padai/{name}', self.seen[name]))
                for name in COUNTS}
         new = {name: now[name] - self.seen[name] for name in COUNTS}
@@ -289,7 +226,7 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
     from padai.learning.ppo import (_check_resumable, _crossed, evaluate_policy, TrainResult,
                                     write_checkpoint)
     from padai.learning.run_folder import (BEST_CHECKPOINT, CURVE_PNG, LAST_CHECKPOINT,
-                                           step_checkpoint)
+                                           RLLIB_CHECKPOINT, step_checkpoint)
     from padai.learning.train_log import plot_training_curve, ScalarLog
     from padai.model import build_actor_critic, ObsNormalizer
     from padai.model.checkpoint import load_checkpoint
@@ -376,6 +313,7 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
             if progress is not None:
                 progress(global_step, scalars)
         last = checkpoint(out_dir / LAST_CHECKPOINT)
+        algo.save_to_path(str((out_dir / RLLIB_CHECKPOINT).resolve()))
         log.close()
         png = plot_training_curve(log.csv_path, out_dir / CURVE_PNG)
         best = out_dir / BEST_CHECKPOINT
@@ -396,3 +334,46 @@ def _remaining(cfg, done_steps: int):
     lr = cfg.learning_rate * (1.0 - done_steps / cfg.total_steps if cfg.anneal_lr else 1.0)
     return replace(cfg, total_steps=max(cfg.total_steps - done_steps, cfg.batch_size),
                    learning_rate=lr)
+
+
+# Where an RLlib checkpoint keeps the module's own files (Algorithm.save_to_path's layout).
+MODULE_IN_ALGORITHM = ('learner_group', 'learner', 'rl_module', 'default_policy')
+
+
+def convert_checkpoint(path: Path, out: Path) -> Path:
+    """An RLlib checkpoint of a `PadaiRLModule` -> the project's policy checkpoint at `out`
+    (weights, empty observation statistics, the policy and environment configs the module
+    carries; no optimizer state, step 0). `path`: an algorithm checkpoint (what
+    `Algorithm.save_to_path` writes, e.g. a run's `rllib/` folder) or the module's own folder
+    in one. ConfigError naming the path for anything else. RLlib's checkpoints are pickles:
+    convert only files you trust."""
+    require_rllib()
+    import torch
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    from padai.learning.ppo import write_checkpoint, PPOConfig
+    from padai.learning.rllib_module import PadaiRLModule
+    from padai.model import ObsNormalizer, PolicyConfig
+
+    path = Path(path)
+    module_dir = path.joinpath(*MODULE_IN_ALGORITHM)
+    if not module_dir.is_dir():
+        module_dir = path
+    if not (module_dir / 'class_and_ctor_args.pkl').is_file():
+        raise ConfigError(f'{path}: not an RLlib checkpoint (expected a folder written by '
+                          f'Algorithm.save_to_path, with {"/".join(MODULE_IN_ALGORITHM)}, or '
+                          'an RLModule folder)')
+    try:
+        module = RLModule.from_checkpoint(str(module_dir.resolve()))
+    except Exception as err:  # RLlib's loading fails in many ways on a broken folder
+        raise ConfigError(f'{module_dir}: cannot be read as an RLlib checkpoint '
+                          f'({type(err).__name__}: {str(err).splitlines()[0][:200]})') from None
+    if not isinstance(module, PadaiRLModule):
+        raise ConfigError(f'{module_dir}: an RLlib checkpoint of a {type(module).__name__}, not '
+                          'of the Pad-AI policy (padai.learning.rllib_module.PadaiRLModule)')
+    agent = module.agent.cpu().eval()
+    policy_cfg = from_plain(PolicyConfig, module.model_config.get('policy', {}), 'policy')
+    shapes = {k: tuple(s.shape) for k, s in module.observation_space.spaces.items()}
+    return write_checkpoint(out, agent, torch.optim.Adam(agent.parameters()),
+                            ObsNormalizer(shapes, keys=()), PPOConfig(), policy_cfg,
+                            module.model_config.get('env', {}), shapes, 0, 0, {}, None)

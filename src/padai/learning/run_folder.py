@@ -7,6 +7,7 @@ holds a run, and --overwrite deletes these files and no others).
     last.pt, best.pt         checkpoints at the end and at the best evaluation
     checkpoints/step_<global step, 9 digits>.pt   numbered checkpoints
     training_curve.png       the curves of scalars.csv
+    rllib/                   RLlib's own checkpoint of the last state (--engine rllib)
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ LAST_CHECKPOINT = 'last.pt'
 BEST_CHECKPOINT = 'best.pt'
 CHECKPOINT_DIR = 'checkpoints'
 CURVE_PNG = 'training_curve.png'
+RLLIB_CHECKPOINT = 'rllib'
 
 
 def step_checkpoint(out_dir: Path, step: int) -> Path:
@@ -34,4 +36,6 @@ def run_files(out_dir: Path) -> list[Path]:
     named = [out_dir / n for n in (CONFIG_JSON, LAST_CHECKPOINT, BEST_CHECKPOINT, CURVE_PNG)]
     temporary = [out_dir / f'{n}.tmp' for n in (LAST_CHECKPOINT, BEST_CHECKPOINT)]
     numbered = sorted((out_dir / CHECKPOINT_DIR).glob('step_*.pt*'))
-    return [f for f in named + temporary if f.is_file()] + log_files(out_dir) + numbered
+    rllib = sorted(f for f in (out_dir / RLLIB_CHECKPOINT).rglob('*') if f.is_file())
+    return ([f for f in named + temporary if f.is_file()] + log_files(out_dir) + numbered
+            + rllib)

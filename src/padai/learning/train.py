@@ -236,7 +236,8 @@ def clear_run(out: Path, files: list[Path]) -> None:
     """Delete `files` (from `files_to_clear`), then the folders they leave empty in `out`."""
     for f in files:
         f.unlink()
-    for folder in sorted({f.parent for f in files} - {out}, reverse=True):
+    for folder in sorted({p for f in files for p in f.parents if out in p.parents},
+                         reverse=True):  # every folder below out that held one, deepest first
         if not any(folder.iterdir()):
             folder.rmdir()
 

@@ -168,6 +168,13 @@ def cmd_export(args: argparse.Namespace) -> int:
 BENCH_PARTS = ('sim', 'env', 'planners', 'padai', 'gate', 'ros', 'faults', 'train')
 
 
+def cmd_convert_rllib(args: argparse.Namespace) -> int:
+    from padai.learning.rllib_engine import convert_checkpoint
+
+    print(f'wrote {convert_checkpoint(args.checkpoint, args.output)}')
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from padai.tools.bench import run
 
@@ -329,6 +336,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='default: the checkpoint path with suffix .onnx (where the padai '
                    'planner looks)')
     p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser('convert-rllib', help="an RLlib checkpoint of the Pad-AI policy -> the "
+                       "project's policy checkpoint (for padai export, padai eval, the ROS "
+                       'planner node)')
+    p.add_argument('checkpoint', type=Path, help='a folder written by Algorithm.save_to_path '
+                   '(e.g. OUT/rllib of padai train --engine rllib) or its RLModule folder')
+    p.add_argument('-o', '--output', type=Path, required=True, help='the .pt file to write')
+    p.set_defaults(fn=cmd_convert_rllib)
 
     p = sub.add_parser('bench', help='simulator, visibility, planner, evaluation and ROS stack '
                        'timings, pinned to one core (make bench)')
