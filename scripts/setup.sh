@@ -70,22 +70,29 @@ fi
 # colcon must never take anything in the venv for a package.
 touch "$VENV/COLCON_IGNORE"
 
+# Install a lock file into the venv unless its stamp holds the hash of its inputs already:
+# --no-deps, since a lock lists every transitive dependency itself; pip check proves it does.
+install_lock() {  # <lock file> <stamp file> <hash of its inputs> <how long it takes>
+  local lock="$1" stamp="$2" hash="$3" name
+  name="$(basename "$1")"
+  if stamp_matches "$stamp" "$hash"; then
+    note 'unchanged since the last install; skipping'
+    return
+  fi
+  rm -f "$stamp"
+  note "installing the pinned set ($4)"
+  pip_quiet install --quiet --no-deps -r "$lock" \
+    || die "pip could not install $name (see above)."
+  pip_quiet check \
+    || die "$name is incomplete or inconsistent: pip check (above) names what an installed
+       package needs; pin it in $name."
+  echo "$hash" > "$stamp"
+}
+
 step 'Python packages from requirements.lock'
 lock_hash="$(hash_of "$LOCK")"
-lock_stamp="$VENV/.padai-requirements.sha256"
-if stamp_matches "$lock_stamp" "$lock_hash"; then
-  note 'unchanged since the last install; skipping'
-else
-  rm -f "$lock_stamp"
-  note 'installing the pinned set (about a minute on a fresh venv)'
-  # --no-deps: the lock lists every transitive dependency itself; pip check proves it does.
-  pip_quiet install --quiet --no-deps -r "$LOCK" \
-    || die 'pip could not install requirements.lock (see above).'
-  pip_quiet check \
-    || die 'requirements.lock is incomplete or inconsistent: pip check (above) names what
-       an installed package needs; pin it in requirements.lock.'
-  echo "$lock_hash" > "$lock_stamp"
-fi
+install_lock "$LOCK" "$VENV/.padai-requirements.sha256" "$lock_hash" \
+  'about a minute on a fresh venv'
 
 # Optional extras: EXTRAS=rllib (make setup EXTRAS=rllib) adds requirements-rllib.lock, the Ray
 # RLlib engine, on top. Without it nothing of Ray is installed and this step costs nothing.
@@ -94,20 +101,8 @@ for extra in ${EXTRAS:-}; do
   [[ -f "$extra_lock" ]] \
     || die "EXTRAS: unknown extra '$extra' (expected one with a requirements-NAME.lock: rllib)"
   step "Optional extra '$extra' from requirements-$extra.lock"
-  extra_hash="$(hash_of "$LOCK" "$extra_lock")"
-  extra_stamp="$VENV/.padai-extra-$extra.sha256"
-  if stamp_matches "$extra_stamp" "$extra_hash"; then
-    note 'unchanged since the last install; skipping'
-  else
-    rm -f "$extra_stamp"
-    note 'installing it (about half a minute)'
-    pip_quiet install --quiet --no-deps -r "$extra_lock" \
-      || die "pip could not install requirements-$extra.lock (see above)."
-    pip_quiet check \
-      || die "requirements-$extra.lock is incomplete or inconsistent with requirements.lock:
-       pip check (above) names what is missing; pin it there."
-    echo "$extra_hash" > "$extra_stamp"
-  fi
+  install_lock "$extra_lock" "$VENV/.padai-extra-$extra.sha256" \
+    "$(hash_of "$LOCK" "$extra_lock")" 'about half a minute'
 done
 
 step 'Pointing the ROS wheels CMake export files at this interpreter'

@@ -373,6 +373,86 @@ def write_checkpoint(path: Path, agent: ActorCritic, optimizer: torch.optim.Opti
         best_eval=None if best_eval is None else list(best_eval))
 
 
+class RunRecord:
+    """What both engines keep of a run under `out_dir` (this loop, and RLlib's in
+    `padai.learning.rllib_engine`): evaluations of the deterministic policy on `eval_env`
+    with best.pt at the best (success rate, then return), numbered checkpoints at their
+    cadence, last.pt, the scalar log (CSV and TensorBoard) and the training curve. The step and
+    update counts, and the last and best evaluations, are kept here; `agent`, `optimizer` and
+    `normalizer` are saved as they are when a checkpoint is written."""
+
+    def __init__(self, out_dir: Path, cfg: PPOConfig, policy_cfg: PolicyConfig,
+                 env_meta: Mapping[str, Any] | None, obs_shapes: Mapping[str, tuple],
+                 agent: ActorCritic, optimizer: torch.optim.Optimizer,
+                 normalizer: ObsNormalizer, eval_env: gym.Env,
+                 device: str | torch.device = 'cpu'):
+        self.out_dir, self.cfg, self.policy_cfg = Path(out_dir), cfg, policy_cfg
+        self.env_meta, self.obs_shapes = env_meta, obs_shapes
+        self.agent, self.optimizer, self.normalizer = agent, optimizer, normalizer
+        self.eval_env, self.device = eval_env, device
+        self.global_step, self.update = 0, 0
+        self.best_eval: tuple[float, float] | None = None
+        self.last_eval: dict[str, float] = {}
+        self.log: ScalarLog | None = None
+
+    def resume(self, ckpt: Mapping[str, Any]) -> None:
+        """Continue the counts and evaluations of a checkpoint's run."""
+        self.global_step, self.update = int(ckpt['global_step']), int(ckpt['update'])
+        self.last_eval = dict(ckpt['eval'])
+        self.best_eval = None if ckpt['best_eval'] is None else tuple(ckpt['best_eval'])
+
+    def open_log(self) -> ScalarLog:
+        self.log = ScalarLog(self.out_dir, tensorboard=self.cfg.tensorboard)
+        return self.log
+
+    def checkpoint(self, path: Path) -> Path:
+        return write_checkpoint(path, self.agent, self.optimizer, self.normalizer, self.cfg,
+                                self.policy_cfg, self.env_meta, self.obs_shapes,
+                                self.global_step, self.update, self.last_eval, self.best_eval)
+
+    def evaluate(self) -> dict[str, float]:
+        """eval/* of the deterministic policy now; best.pt if it is the best so far."""
+        cfg = self.cfg
+        self.agent.eval()
+        self.last_eval = evaluate_policy(self.agent, self.normalizer, self.eval_env, [
+            cfg.eval_seed + k for k in range(cfg.eval_episodes)], self.device)
+        self.agent.train()
+        key = (self.last_eval['eval/success_rate'], self.last_eval['eval/return'])
+        if self.best_eval is None or key > self.best_eval:
+            self.best_eval = key
+            self.checkpoint(self.out_dir / BEST_CHECKPOINT)
+        return self.last_eval
+
+    def record(self, batch: int, scalars: dict[str, float], at_end: bool,
+               progress: Callable[[int, dict[str, float]], None] | None) -> None:
+        """After an update that brought `batch` steps (the counts already moved on): an
+        evaluation where one is due (or `at_end`), checkpoints at their cadence, the scalars
+        logged and passed to `progress`."""
+        cfg, step = self.cfg, self.global_step
+        if _crossed(cfg.eval_every, step, batch) or at_end:
+            scalars.update(self.evaluate())
+            if cfg.checkpoint_every == 0:
+                self.checkpoint(step_checkpoint(self.out_dir, step))
+        if _crossed(cfg.checkpoint_every, step, batch):
+            self.checkpoint(step_checkpoint(self.out_dir, step))
+        self.log.add(step, scalars)
+        if progress is not None:
+            progress(step, scalars)
+
+    def finish(self) -> TrainResult:
+        """last.pt, the log closed and the curve drawn."""
+        last = self.checkpoint(self.out_dir / LAST_CHECKPOINT)
+        self.log.close()
+        png = plot_training_curve(self.log.csv_path, self.out_dir / CURVE_PNG)
+        best = self.out_dir / BEST_CHECKPOINT
+        return TrainResult(self.global_step, last, best if best.exists() else None,
+                           self.log.csv_path, png, self.last_eval)
+
+    def close(self) -> None:
+        if self.log is not None:
+            self.log.close()
+
+
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -407,7 +487,7 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
 
     envs = make_vector_env(make_env, cfg.num_envs, cfg.async_envs)
     eval_env = make_env()
-    log: ScalarLog | None = None
+    run: RunRecord | None = None
     try:
         obs_space = envs.single_observation_space
         obs_shapes = {k: tuple(s.shape) for k, s in obs_space.spaces.items()}
@@ -416,56 +496,37 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
         optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
         normalizer = ObsNormalizer(obs_shapes, cfg.norm_obs_keys if cfg.norm_obs else ())
         normalizer.to(device)
+        run = RunRecord(out_dir, cfg, policy_cfg, env_meta, obs_shapes, agent, optimizer,
+                        normalizer, eval_env, device)
 
-        global_step, update, best_eval, last_eval = 0, 0, None, {}
         if resume is not None:
             ckpt = load_checkpoint(resume)
             _check_resumable(ckpt, resume, obs_shapes, policy_cfg, list(normalizer.stats))
             agent.load_state_dict(ckpt['model'])
             optimizer.load_state_dict(ckpt['optimizer'])
             normalizer.load_state_dict(ckpt['obs_norm'])
-            global_step, update = ckpt['global_step'], ckpt['update']
             torch.set_rng_state(ckpt['torch_rng_state'])
-            last_eval = dict(ckpt['eval'])
-            best_eval = None if ckpt['best_eval'] is None else tuple(ckpt['best_eval'])
+            run.resume(ckpt)
 
-        log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
-
-        def checkpoint(path: Path) -> Path:
-            return write_checkpoint(path, agent, optimizer, normalizer, cfg, policy_cfg,
-                                    env_meta, obs_shapes, global_step, update, last_eval,
-                                    best_eval)
-
-        def run_eval() -> dict[str, float]:
-            nonlocal best_eval, last_eval
-            agent.eval()
-            last_eval = evaluate_policy(agent, normalizer, eval_env, [
-                cfg.eval_seed + k for k in range(cfg.eval_episodes)], device)
-            agent.train()
-            key = (last_eval['eval/success_rate'], last_eval['eval/return'])
-            if best_eval is None or key > best_eval:
-                best_eval = key
-                checkpoint(out_dir / BEST_CHECKPOINT)
-            return last_eval
-
+        log = run.open_log()
         if pretrain is not None and resume is None:
-            log.add(global_step, {**pretrain(agent), **run_eval()})
+            log.add(run.global_step, {**pretrain(agent), **run.evaluate()})
 
-        raw, _ = envs.reset(seed=env_seeds(cfg.seed, global_step, cfg.num_envs))
+        raw, _ = envs.reset(seed=env_seeds(cfg.seed, run.global_step, cfg.num_envs))
         raw_t = obs_to_torch(raw, device)
         if cfg.norm_obs:
             normalizer.update(raw_t)
         next_obs = normalizer(raw_t)
         buf = RolloutBuffer(next_obs, cfg.num_steps, cfg.num_envs, action_dim, device)
         stats = EpisodeStats(cfg.num_envs)
-        start_time, start_step = time.monotonic(), global_step
+        start_time, start_step = time.monotonic(), run.global_step
 
         def rollout_step(k: int) -> None:  # after the k-th vector step of this rollout
-            on_step(global_step + k * cfg.num_envs)
+            on_step(run.global_step + k * cfg.num_envs)
 
-        while global_step + cfg.batch_size <= cfg.total_steps:
+        while run.global_step + cfg.batch_size <= cfg.total_steps:
             # Anneal the learning rate by the fraction of the run still to go.
-            lr = cfg.learning_rate * (1.0 - global_step / cfg.total_steps if cfg.anneal_lr
+            lr = cfg.learning_rate * (1.0 - run.global_step / cfg.total_steps if cfg.anneal_lr
                                       else 1.0)
             optimizer.param_groups[0]['lr'] = lr
 
@@ -478,32 +539,18 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
                                               buf.final_values, next_value, cfg.gamma,
                                               cfg.gae_lambda)
             scalars = ppo_update(agent, optimizer, buf, advantages, returns, cfg)
-            global_step += cfg.batch_size
-            update += 1
+            run.global_step += cfg.batch_size
+            run.update += 1
 
-            sps = (global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
+            sps = (run.global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
             scalars.update(stats.scalars())
             scalars.update({'charts/learning_rate': lr, 'charts/SPS': sps})
-            at_end = global_step + cfg.batch_size > cfg.total_steps
-            if _crossed(cfg.eval_every, global_step, cfg.batch_size) or at_end:
-                scalars.update(run_eval())
-                if cfg.checkpoint_every == 0:
-                    checkpoint(step_checkpoint(out_dir, global_step))
-            if _crossed(cfg.checkpoint_every, global_step, cfg.batch_size):
-                checkpoint(step_checkpoint(out_dir, global_step))
-            log.add(global_step, scalars)
-            if progress is not None:
-                progress(global_step, scalars)
-
-        last = checkpoint(out_dir / LAST_CHECKPOINT)
-        log.close()
-        png = plot_training_curve(log.csv_path, out_dir / CURVE_PNG)
-        best = out_dir / BEST_CHECKPOINT
-        return TrainResult(global_step, last, best if best.exists() else None, log.csv_path,
-                           png, last_eval)
+            run.record(cfg.batch_size, scalars,
+                       run.global_step + cfg.batch_size > cfg.total_steps, progress)
+        return run.finish()
     finally:
-        if log is not None:
-            log.close()
+        if run is not None:
+            run.close()
         envs.close()
         eval_env.close()
         torch.use_deterministic_algorithms(was_deterministic)

@@ -223,11 +223,8 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
     from ray.tune.registry import register_env
 
     from padai.learning.env import PadaiEnv
-    from padai.learning.ppo import (_check_resumable, _crossed, evaluate_policy, TrainResult,
-                                    write_checkpoint)
-    from padai.learning.run_folder import (BEST_CHECKPOINT, CURVE_PNG, LAST_CHECKPOINT,
-                                           RLLIB_CHECKPOINT, step_checkpoint)
-    from padai.learning.train_log import plot_training_curve, ScalarLog
+    from padai.learning.ppo import _check_resumable, RunRecord
+    from padai.learning.run_folder import RLLIB_CHECKPOINT
     from padai.model import build_actor_critic, ObsNormalizer
     from padai.model.checkpoint import load_checkpoint
 
@@ -237,91 +234,55 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
     eval_env = PadaiEnv(env_cfg)
     obs_shapes = {k: tuple(s.shape) for k, s in eval_env.observation_space.spaces.items()}
     action_dim = int(np.prod(eval_env.action_space.shape))
-    agent = build_actor_critic(obs_shapes, action_dim, policy_cfg)  # evaluation's copy
-    normalizer = ObsNormalizer(obs_shapes, keys=())
+    agent = build_actor_critic(obs_shapes, action_dim, policy_cfg)  # the evaluation's copy
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate)  # for checkpoints
-    global_step, update, best_eval, last_eval, initial_state = 0, 0, None, {}, None
+    run = RunRecord(out_dir, cfg, policy_cfg, env_meta, obs_shapes, agent, optimizer,
+                    ObsNormalizer(obs_shapes, keys=()), eval_env)
+    initial_state = None
     if resume is not None:
         ckpt = load_checkpoint(resume)
         _check_resumable(ckpt, resume, obs_shapes, policy_cfg, [])
         initial_state = ckpt['model']
-        global_step, update = int(ckpt['global_step']), int(ckpt['update'])
-        last_eval = dict(ckpt['eval'])
-        best_eval = None if ckpt['best_eval'] is None else tuple(ckpt['best_eval'])
+        run.resume(ckpt)
     # RLlib's schedule counts the steps of this run only: anneal over what is left.
-    run_cfg = cfg if global_step == 0 else _remaining(cfg, global_step)
+    run_cfg = cfg if run.global_step == 0 else _remaining(cfg, run.global_step)
     config = rllib_config(run_cfg, env_cfg, policy_cfg, ray_cfg, initial_state)
 
     start_ray(ray_cfg.address)
     check_resources(ray_cfg)
     register_env(ENV_NAME, _env_creator)
     algo = config.build_algo()
-    log: ScalarLog | None = None
     try:
-        log = ScalarLog(out_dir, tensorboard=cfg.tensorboard)
+        run.open_log()
         counts = _EpisodeCounts()
-
-        def sync_weights() -> None:  # the learner's, wherever it runs
-            state = algo.learner_group.get_weights([DEFAULT_MODULE_ID])[DEFAULT_MODULE_ID]
-            agent.load_state_dict({k.removeprefix('agent.'): torch.as_tensor(v)
-                                   for k, v in state.items()})
-
-        def checkpoint(path: Path) -> Path:
-            return write_checkpoint(path, agent, optimizer, normalizer, cfg, policy_cfg,
-                                    env_meta, obs_shapes, global_step, update, last_eval,
-                                    best_eval)
-
-        def run_eval() -> dict[str, float]:
-            nonlocal best_eval, last_eval
-            agent.eval()
-            last_eval = evaluate_policy(agent, normalizer, eval_env, [
-                cfg.eval_seed + k for k in range(cfg.eval_episodes)])
-            key = (last_eval['eval/success_rate'], last_eval['eval/return'])
-            if best_eval is None or key > best_eval:
-                best_eval = key
-                checkpoint(out_dir / BEST_CHECKPOINT)
-            return last_eval
-
-        start_time, start_step, sampled = time.monotonic(), global_step, 0
+        start_time, start_step, sampled = time.monotonic(), run.global_step, 0
         if on_step is not None:
-            on_step(global_step)
+            on_step(run.global_step)
         # As many iterations as the local engine makes updates (RLlib's batch can be a few
         # steps more than num_envs * num_steps: it samples whole vector steps of each runner).
-        while update < cfg.num_updates:
+        while run.update < cfg.num_updates:
             result = algo.train()
             runners = result.get('env_runners', {})
             now = int(runners.get('num_env_steps_sampled_lifetime', sampled + cfg.batch_size))
             batch, sampled = now - sampled, now
-            global_step += batch
-            update += 1
-            sync_weights()
-            sps = (global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
+            run.global_step += batch
+            run.update += 1
+            # The learner's weights, wherever it runs, into the evaluation's copy.
+            state = algo.learner_group.get_weights([DEFAULT_MODULE_ID])[DEFAULT_MODULE_ID]
+            agent.load_state_dict({k.removeprefix('agent.'): torch.as_tensor(v)
+                                   for k, v in state.items()})
+            sps = (run.global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
+            lr = cfg.learning_rate * (1.0 - run.global_step / cfg.total_steps
+                                      if cfg.anneal_lr else 1.0)
             scalars = {**learner_scalars(result), **counts.scalars(runners),
-                       'charts/learning_rate': cfg.learning_rate * (
-                           1.0 - global_step / cfg.total_steps if cfg.anneal_lr else 1.0),
-                       'charts/SPS': sps}
-            at_end = update == cfg.num_updates
-            if _crossed(cfg.eval_every, global_step, batch) or at_end:
-                scalars.update(run_eval())
-                if cfg.checkpoint_every == 0:
-                    checkpoint(step_checkpoint(out_dir, global_step))
-            if _crossed(cfg.checkpoint_every, global_step, batch):
-                checkpoint(step_checkpoint(out_dir, global_step))
-            log.add(global_step, scalars)
+                       'charts/learning_rate': lr, 'charts/SPS': sps}
             if on_step is not None:
-                on_step(global_step)
-            if progress is not None:
-                progress(global_step, scalars)
-        last = checkpoint(out_dir / LAST_CHECKPOINT)
+                on_step(run.global_step)
+            run.record(batch, scalars, run.update == cfg.num_updates, progress)
         algo.save_to_path(str((out_dir / RLLIB_CHECKPOINT).resolve()))
-        log.close()
-        png = plot_training_curve(log.csv_path, out_dir / CURVE_PNG)
-        best = out_dir / BEST_CHECKPOINT
-        return TrainResult(global_step, last, best if best.exists() else None, log.csv_path,
-                           png, last_eval)
+        return run.finish()
     finally:
-        if log is not None:
-            log.close()
+        run.close()
         algo.stop()
         eval_env.close()
 
