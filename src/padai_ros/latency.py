@@ -75,3 +75,64 @@ class TickLatency:
             out |= {'p50_ms': float(p50), 'p95_ms': float(p95), 'p99_ms': float(p99),
                     'max_ms': float(ms.max())}
         return out
+
+
+# What TickBreakdown times, in the order a step flows: the sim's ego state (the first message
+# of a step), its status (the last), the visibility node's outputs, the prediction node's, and
+# the planner's trajectory.
+CHAIN = ((topics.EGO_STATE, pm.EgoState), (topics.EPISODE_STATUS, pm.EpisodeStatus),
+         (topics.VISIBLE_REGION, pm.VisibleRegion),
+         (topics.OBSERVED_AGENTS, pm.ObservedAgentArray),
+         (topics.PREDICTIONS, pm.PredictionArray), (topics.TRAJECTORY, pm.Trajectory))
+
+
+class TickBreakdown:
+    """Where a tick's latency goes (`padai stack up --profile-ticks`): the wall time at which
+    each message of a step (CHAIN, matched by header stamp) arrives at this node, from the
+    arrival of the step's ego state. The offsets include the transport to this node, as the
+    nodes downstream see it; successive offsets differ by one node's work and one hop.
+
+        breakdown = TickBreakdown(node)   # subscribes to every topic of CHAIN
+        ... spin ...
+        breakdown.stats()                 # {topic: {'steps', 'p50_ms', 'p95_ms', 'p99_ms'}}
+    """
+
+    def __init__(self, node: Node, trajectory_topic: str = topics.TRAJECTORY,
+                 keep: int = 100_000):
+        self.keep = keep
+        self.first = CHAIN[0][0]
+        self.topics = [trajectory_topic if kind is pm.Trajectory else topic
+                       for topic, kind in CHAIN]
+        self.steps: list[dict[str, float]] = []  # per step: topic -> wall arrival [s]
+        self._open: dict[int, dict[str, float]] = {}  # stamp [ns] -> the step's arrivals
+        for topic, (_, kind) in zip(self.topics, CHAIN):
+            node.create_subscription(kind, topic, lambda msg, t=topic: self._arrived(t, msg),
+                                     qos.PROBE)
+
+    def _arrived(self, topic: str, msg) -> None:
+        now, stamp = time.monotonic(), nanoseconds(msg.header.stamp)
+        if topic == self.first:  # a new step (stamps restart with each episode)
+            done = self._open.pop(stamp, None)
+            if done is not None and len(self.steps) < self.keep:
+                self.steps.append(done)
+            self._open[stamp] = {topic: now}
+            if len(self._open) > 64:  # steps whose messages never all came: keep them too
+                oldest = min(self._open, key=lambda k: self._open[k][self.first])
+                self.steps.append(self._open.pop(oldest))
+            return
+        step = self._open.get(stamp)
+        if step is not None:
+            step.setdefault(topic, now)
+
+    def stats(self) -> dict[str, dict]:
+        """Per topic after the first: how many steps had it, and the p50, p95 and p99 [ms] of
+        its arrival after the step's ego state."""
+        steps = self.steps + list(self._open.values())
+        out = {}
+        for topic in self.topics[1:]:
+            ms = np.array([1e3 * (s[topic] - s[self.first]) for s in steps if topic in s])
+            if len(ms):
+                p50, p95, p99 = np.percentile(ms, [50, 95, 99])
+                out[topic] = {'steps': int(len(ms)), 'p50_ms': float(p50),
+                              'p95_ms': float(p95), 'p99_ms': float(p99)}
+        return out

@@ -92,8 +92,9 @@ class EpisodeRunner:
 
     def __init__(self, domain_id: int, settings: Settings, supervisor: Supervisor,
                  check_signals: Callable[[], None], external: bool = False,
-                 recording: bool = False, gate: bool = False):
+                 recording: bool = False, gate: bool = False, profile: bool = False):
         self.domain_id, self.settings, self.external = domain_id, settings, external
+        self.profile = profile
         self.recording, self.gate = recording, gate
         self.supervisor, self.check_signals = supervisor, check_signals
         self.connected_topics = [t for t in settings.connected_topics
@@ -112,7 +113,7 @@ class EpisodeRunner:
         from padai_msgs.msg import Decision, EgoState, EpisodeStatus, GateVerdict
         from padai_msgs.srv import ResetEpisode
         from padai_ros import qos
-        from padai_ros.latency import TickLatency
+        from padai_ros.latency import TickBreakdown, TickLatency
 
         self._request, self._running = ResetEpisode.Request, EpisodeStatus.RUNNING
         self._outcomes = {EpisodeStatus.SUCCESS: 'success', EpisodeStatus.COLLISION: 'collision',
@@ -146,8 +147,10 @@ class EpisodeRunner:
             self.node.create_subscription(DiagnosticStatus, topics.RECORD_STATUS,
                                           self._recorder_said, qos.LATCHED)
         self.reset = self.node.create_client(ResetEpisode, topics.RESET_EPISODE)
-        self.latency = TickLatency(self.node, trajectory_topic=(
-            topics.GATED_TRAJECTORY if self.gate else topics.TRAJECTORY))
+        trajectory = topics.GATED_TRAJECTORY if self.gate else topics.TRAJECTORY
+        self.latency = TickLatency(self.node, trajectory_topic=trajectory)
+        self.breakdown = (TickBreakdown(self.node, trajectory_topic=trajectory) if self.profile
+                          else None)
         return self
 
     def _keeper(self, topic: str, store: list) -> Callable:
@@ -436,7 +439,7 @@ def up(args: argparse.Namespace) -> int:
         recording = any(n.command == ('-m', RECORD_MODULE) for n in nodes)
         with EpisodeRunner(lock.domain_id, stack.settings, supervisor, signals.check,
                            args.external_planner is not None, recording,
-                           bool(args.gate)) as runner:
+                           bool(args.gate), bool(args.profile_ticks)) as runner:
             if args.external_planner is not None:
                 _say(f'waiting for the outside planner {args.external_planner!r}: a publisher '
                      f'on {" or ".join(PLAN_TOPICS)} in ROS_DOMAIN_ID={lock.domain_id}')
@@ -453,15 +456,22 @@ def up(args: argparse.Namespace) -> int:
                 _say(f'episode {k + 1}/{len(jobs)}: {mode} seed {seed}: {run["outcome"]} '
                      f'after {run["duration_s"]:.1f} s ({run["steps"]} steps)')
             latency = runner.latency.stats()
+            breakdown = None if runner.breakdown is None else runner.breakdown.stats()
             for lack in runner.wait_recorded():
                 _say(f'warning: the bag may miss messages: the recorder stored {lack}')
         results = _results(scenario, args, runs, times, time.perf_counter() - t0)
         results['tick_latency_ms'] = latency
+        if breakdown is not None:
+            results['tick_breakdown_ms'] = breakdown
         print(format_summary(results))
         if 'p50_ms' in latency:
             print(f'tick -> trajectory latency ({results["stepping"]}): p50 '
                   f'{latency["p50_ms"]:.1f} ms, p99 {latency["p99_ms"]:.1f} ms over '
                   f'{latency["answered"]} ticks ({latency["unanswered"]} unanswered)')
+        if breakdown is not None:
+            print('after the ego state of a step (p50 / p95 / p99 ms): ' + '; '.join(
+                f'{topic} {b["p50_ms"]:.1f} / {b["p95_ms"]:.1f} / {b["p99_ms"]:.1f}'
+                for topic, b in breakdown.items()))
         if args.json is not None:
             print(f'wrote {write_results(results, args.json)}')
         status = 0

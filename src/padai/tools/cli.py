@@ -398,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--record', type=Path, default=None, metavar='DIR',
                    help='run the record node: a bag in DIR')
     p.add_argument('--json', type=Path, default=None, help='write the results here')
+    p.add_argument('--profile-ticks', action='store_true',
+                   help="also time each message of a step after the step's ego state (sim "
+                   'status, visibility, prediction, trajectory: tick_breakdown_ms in the '
+                   'results)')
     p.add_argument('--stack', type=Path, default=None, metavar='FILE', help='stack description '
                    '(default: padai_bringup/config/stack.yaml)')
     p.add_argument('--domain-id', type=int, default=None, metavar='N', help='ROS_DOMAIN_ID '
