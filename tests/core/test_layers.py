@@ -12,8 +12,8 @@ import padai
 
 # Lowest first; modules of one layer may import each other.
 LAYERS = (
-    ('padai.config', 'padai.onnx_policy', 'padai.options', 'padai.progress', 'padai.shipped',
-     'padai.types'),
+    ('padai.config', 'padai.onnx_policy', 'padai.options', 'padai.progress',
+     'padai.ray_cluster', 'padai.shipped', 'padai.types'),
     ('padai.world',),
     ('padai.perception',),
     ('padai.model',),
