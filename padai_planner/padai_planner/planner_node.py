@@ -210,11 +210,15 @@ class PlannerNode(Node):
                 polygon) -> None:
         f = self.p.frame_id
         self.pub_traj.publish(trajectory_msg(traj, t, f))
-        self.pub_path.publish(path_msg(traj, t, f))
+        # The path and the markers (for other stacks, RViz, a bag) only while someone listens:
+        # building them costs more than the planning (scripts/profile_nodes.py, docs/ros.md).
+        if self.pub_path.get_subscription_count():
+            self.pub_path.publish(path_msg(traj, t, f))
         d = pm.Decision(planner=self.p.planner, compute_time_s=compute_s, **fields)
         d.header.stamp, d.header.frame_id = stamp(t), f
         self.pub_decision.publish(d)
-        self.pub_markers.publish(markers(t, traj, polygon, f))
+        if self.pub_markers.get_subscription_count():
+            self.pub_markers.publish(markers(t, traj, polygon, f))
 
 
 def markers(t: float, traj: Trajectory, polygon, frame_id: str) -> MarkerArray:
