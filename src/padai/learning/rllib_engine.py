@@ -5,16 +5,16 @@ through `address`, any Ray cluster.
     padai train --engine rllib --scenario crossroad --total-steps 200000 --out runs/cr_rllib \\
         [--num-env-runners 2] [--address auto | ray://HOST:10001]
 
-Only the loop is RLlib's. `PadaiRLModule` wraps `padai.model.ActorCritic` as a `TorchRLModule`
-on RLlib's new API stack: its action distribution inputs are the actor's (tanh mean, log
-standard deviation) for RLlib's diagonal Gaussian, its values the critic's. Every evaluation
-runs in this (the driver's) process on the learner's weights with `ppo.evaluate_policy`, the
-local engine's own evaluation, and writes the project's checkpoints (`ppo.write_checkpoint`:
-best.pt, last.pt, checkpoints/step_*.pt): the conversion from RLlib is the module's
-`ActorCritic` state dict, so `padai export`, `padai eval --planner padai` and the ROS planner
-node serve an RLlib-trained policy unchanged. `scalars.csv`, TensorBoard and the training curve
-are the local engine's, with the names RLlib has for its losses mapped onto them
-(`LOSS_NAMES`).
+Only the loop is RLlib's. `padai.learning.rllib_module.PadaiRLModule` wraps
+`padai.model.ActorCritic` as a `TorchRLModule` on RLlib's new API stack. After every
+iteration the learner's weights are copied into an `ActorCritic` in this (the driver's)
+process, which the local engine's bookkeeping (`ppo.RunRecord`) evaluates and checkpoints:
+best.pt, last.pt and checkpoints/step_*.pt are the project's own, so `padai export`,
+`padai eval --planner padai` and the ROS planner node serve an RLlib-trained policy unchanged.
+`scalars.csv`, TensorBoard and the training curve are the local engine's, with RLlib's loss
+names mapped onto them (`LOSS_NAMES`). RLlib's own checkpoint of the last state goes to
+OUT/rllib/, and `convert_checkpoint` (`padai convert-rllib`) turns such a checkpoint into the
+project's.
 
 PPOConfig -> RLlib's PPOConfig (`rllib_config`). The same: learning rate (annealed linearly to 0
 by a schedule), gamma, GAE lambda, the batch (num_envs * num_steps: num_envs environments,
@@ -30,12 +30,13 @@ actions sampled from the unsquashed Gaussian and clipped for the environment. Di
   adaptive penalty instead, switched off (`use_kl_loss=False`) as PPO's clipped objective has
   none;
 - Adam's epsilon is torch's default 1e-8 (the local loop: 1e-5).
+With L learners (`--num-learners`) each takes 1/L of the batch and of every minibatch.
 Not supported (a ConfigError says so): running observation normalisation (`norm_obs`), the
 teacher's behaviour cloning. `--resume` starts from a checkpoint's weights and step count with
 a fresh optimizer (RLlib's optimizer state is not in the project's checkpoints).
 
-Ray is imported only here and only when this engine runs (`require_rllib` explains how to
-install it: `make setup EXTRAS=rllib`).
+Ray is imported only when this engine runs (`require_rllib` explains how to install it:
+`make setup EXTRAS=rllib`).
 """
 
 from __future__ import annotations
@@ -90,8 +91,9 @@ def _env_creator(env_context: Mapping[str, Any]):
 
 
 def check_settings(cfg, ray_cfg: RayConfig) -> None:
-    """ConfigError, naming the option, for settings this engine cannot run: env runners that
-    do not split --num-envs evenly, observation normalisation."""
+    """ConfigError, naming the option, for settings this engine cannot run: negative counts,
+    env runners that do not split --num-envs evenly, learners that do not divide the
+    minibatch, observation normalisation."""
     runners = ray_cfg.num_env_runners
     if runners < 0:
         raise ConfigError(f'--num-env-runners: expected 0 or more, got {runners}')
@@ -119,14 +121,14 @@ def rllib_config(cfg, env_cfg, policy_cfg, ray_cfg: RayConfig,
     from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
+    from padai.learning.rllib_module import PadaiMetrics, PadaiRLModule
+
     check_settings(cfg, ray_cfg)
     # RLlib's notes on its defaults (the new API stack, ...) are no news here.
     logging.getLogger('ray.rllib').setLevel(logging.ERROR)
     runners, learners = ray_cfg.num_env_runners, max(ray_cfg.num_learners, 1)
     lr = ([[0, cfg.learning_rate], [cfg.total_steps, 0.0]] if cfg.anneal_lr
           else cfg.learning_rate)
-    from padai.learning.rllib_module import PadaiMetrics, PadaiRLModule
-
     model_config = {'policy': to_plain(asdict(policy_cfg)), 'env': to_plain(env_cfg)}
     if initial_state is not None:
         model_config['initial_state'] = dict(initial_state)
