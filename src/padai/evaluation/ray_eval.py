@@ -17,23 +17,27 @@ from typing import Callable
 from padai.ray_cluster import require, start_ray
 
 
-def _files_of(scenario_file: str, checkpoint: str | None) -> dict[str, bytes]:
-    """The files an actor needs, by name: the scenario, the checkpoint and its .onnx."""
+def _files_of(scenario_file: str, checkpoint: str | None) -> tuple[dict[str, bytes],
+                                                                   str | None]:
+    """The files an actor needs, by name (the scenario, the checkpoint and its .onnx), and the
+    checkpoint's name among them (None without one)."""
     files = {'scenario.yaml': Path(scenario_file).read_bytes()}
-    if checkpoint is not None:
-        path = Path(checkpoint)
-        files['policy' + path.suffix] = path.read_bytes()
-        onnx = path.with_suffix('.onnx')
-        if path.suffix != '.onnx' and onnx.is_file():
-            files['policy.onnx'] = onnx.read_bytes()
-    return files
+    if checkpoint is None:
+        return files, None
+    path = Path(checkpoint)
+    name = 'policy' + path.suffix
+    files[name] = path.read_bytes()
+    onnx = path.with_suffix('.onnx')
+    if path.suffix != '.onnx' and onnx.is_file():
+        files['policy.onnx'] = onnx.read_bytes()
+    return files, name
 
 
 class EpisodeRunner:
     """A Ray actor's simulator and planner, from the shipped files (`_files_of`)."""
 
-    def __init__(self, files: dict[str, bytes], planner: str, has_checkpoint: bool,
-                 checkpoint_suffix: str, gate: bool):
+    def __init__(self, files: dict[str, bytes], planner: str, checkpoint: str | None,
+                 gate: bool):
         from padai.evaluation.evaluate import build_planner
         from padai.sim.simulator import Simulator
         from padai.world.scenario import load_scenario
@@ -42,9 +46,9 @@ class EpisodeRunner:
         folder = Path(self._dir.name)
         for name, data in files.items():
             (folder / name).write_bytes(data)
-        checkpoint = str(folder / f'policy{checkpoint_suffix}') if has_checkpoint else None
         self.sim = Simulator(load_scenario(folder / 'scenario.yaml'))
-        self.planner = build_planner(planner, checkpoint, gate)
+        self.planner = build_planner(planner, None if checkpoint is None
+                                     else str(folder / checkpoint), gate)
 
     def run(self, job: tuple[int, str, int]) -> tuple[dict, list[float]]:
         from padai.evaluation.evaluate import run_one
@@ -62,10 +66,9 @@ def run_on_ray(scenario_file: str, planner: str, checkpoint: str | None, gate: b
     from ray.util import ActorPool
 
     start_ray(address)
-    files = ray.put(_files_of(scenario_file, checkpoint))
-    suffix = '' if checkpoint is None else Path(checkpoint).suffix
+    files, name = _files_of(scenario_file, checkpoint)
+    shipped = ray.put(files)
     runner = ray.remote(num_cpus=1)(EpisodeRunner)
-    pool = ActorPool([runner.remote(files, planner, checkpoint is not None, suffix, gate)
-                      for _ in range(actors)])
+    pool = ActorPool([runner.remote(shipped, planner, name, gate) for _ in range(actors)])
     for result in pool.map_unordered(lambda actor, job: actor.run.remote(job), jobs):
         done(result)

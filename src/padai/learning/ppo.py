@@ -118,6 +118,11 @@ class PPOConfig:
     def num_updates(self) -> int:
         return self.total_steps // self.batch_size
 
+    def learning_rate_at(self, step: int) -> float:
+        """The learning rate after `step` environment steps: annealed linearly to 0 over
+        total_steps where anneal_lr, else constant."""
+        return self.learning_rate * (1.0 - step / self.total_steps if self.anneal_lr else 1.0)
+
     def __post_init__(self):
         if self.batch_size % self.num_minibatches:
             raise ValueError(f'num_minibatches ({self.num_minibatches}) must divide the batch '
@@ -525,9 +530,7 @@ def train(cfg: PPOConfig, make_env: Callable[[], gym.Env], out_dir: Path,
             on_step(run.global_step + k * cfg.num_envs)
 
         while run.global_step + cfg.batch_size <= cfg.total_steps:
-            # Anneal the learning rate by the fraction of the run still to go.
-            lr = cfg.learning_rate * (1.0 - run.global_step / cfg.total_steps if cfg.anneal_lr
-                                      else 1.0)
+            lr = cfg.learning_rate_at(run.global_step)
             optimizer.param_groups[0]['lr'] = lr
 
             next_obs = collect_rollout(envs, agent, normalizer, buf, next_obs, stats,

@@ -274,10 +274,9 @@ def train(cfg, env_cfg, out_dir: Path, policy_cfg, ray_cfg: RayConfig = RayConfi
             agent.load_state_dict({k.removeprefix('agent.'): torch.as_tensor(v)
                                    for k, v in state.items()})
             sps = (run.global_step - start_step) / max(time.monotonic() - start_time, 1e-9)
-            lr = cfg.learning_rate * (1.0 - run.global_step / cfg.total_steps
-                                      if cfg.anneal_lr else 1.0)
             scalars = {**learner_scalars(result), **counts.scalars(runners),
-                       'charts/learning_rate': lr, 'charts/SPS': sps}
+                       'charts/learning_rate': cfg.learning_rate_at(run.global_step),
+                       'charts/SPS': sps}
             if on_step is not None:
                 on_step(run.global_step)
             run.record(batch, scalars, run.update == cfg.num_updates, progress)
@@ -294,9 +293,8 @@ def _remaining(cfg, done_steps: int):
     where the annealing had brought it."""
     from dataclasses import replace
 
-    lr = cfg.learning_rate * (1.0 - done_steps / cfg.total_steps if cfg.anneal_lr else 1.0)
     return replace(cfg, total_steps=max(cfg.total_steps - done_steps, cfg.batch_size),
-                   learning_rate=lr)
+                   learning_rate=cfg.learning_rate_at(done_steps))
 
 
 # Where an RLlib checkpoint keeps the module's own files (Algorithm.save_to_path's layout).
