@@ -85,6 +85,9 @@ VALIDATION = {
     'crossroad_sensor_42': ('crossroad', 'a 42 m sensor range (80 m), for validation', [
         ('  range_m: 80.0\n', '  range_m: 42.0\n'),
     ]),
+    't_intersection_sensor_45': ('t_intersection', 'a 45 m sensor range (80 m), for validation', [
+        ('  range_m: 80.0\n', '  range_m: 45.0\n'),
+    ]),
 }
 
 

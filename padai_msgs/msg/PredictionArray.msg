@@ -1,4 +1,4 @@
-# Predictions for all observed agents, made at header.stamp (time_from_start counts from it).
+# Predictions for all observed agents, made at header.stamp.
 
 std_msgs/Header header
 PredictedTrajectory[] predictions

@@ -14,6 +14,7 @@ one (below 1e-300 rad) as 0.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Sequence
 
@@ -61,29 +62,52 @@ def seconds(t: Time | Duration) -> float:
     return nanoseconds(t) / 1e9
 
 
-def duration(dt_s: float) -> Duration:
-    ns = int(round(dt_s * 1e9))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def quaternion_yaw(q: Quaternion) -> float:
     """The heading [rad] of a rotation about z (x and y components are ignored)."""
     return 2.0 * math.atan2(q.z, q.w)
 
 
-def yaw_quaternion(yaw: float) -> Quaternion:
-    """A rotation about z by `yaw`, chosen so that `quaternion_yaw` returns `yaw` exactly."""
+def _yaw_zw(yaw: float) -> tuple[float, float]:
+    """The z and w of a rotation about z by `yaw`, z nudged by at most one unit in the last
+    place so that `2 atan2(z, w)` gives back `yaw` exactly."""
     z, w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
     if 2.0 * math.atan2(z, w) != yaw:
         for nudged in (math.nextafter(z, math.inf), math.nextafter(z, -math.inf)):
             if 2.0 * math.atan2(nudged, w) == yaw:
-                z = nudged
-                break
+                return nudged, w
+    return z, w
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """A rotation about z by `yaw`, chosen so that `quaternion_yaw` returns `yaw` exactly."""
+    z, w = _yaw_zw(yaw)
     return Quaternion(x=0.0, y=0.0, z=z, w=w)
 
 
+def _set_pose(p: Pose, x: float, y: float, yaw: float) -> None:
+    """Write (x, y, yaw) into a message's own Pose (z = 0, a rotation about z)."""
+    p.position.x, p.position.y = float(x), float(y)
+    p.orientation.z, p.orientation.w = _yaw_zw(float(yaw))
+
+
 def pose(x: float, y: float, yaw: float) -> Pose:
-    return Pose(position=Point(x=float(x), y=float(y), z=0.0), orientation=yaw_quaternion(yaw))
+    p = Pose()
+    _set_pose(p, x, y, yaw)
+    return p
+
+
+def _set_stamp(t: Time | Duration, ns: int) -> None:
+    t.sec, t.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def _doubles(values) -> array.array:
+    """A float64[] field's value from a 1-D sequence of floats, in one copy."""
+    return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
+
+
+def _floats(values) -> np.ndarray:
+    """A float64[] field's value as a numpy array of its own (a sender may have set a list)."""
+    return np.array(values, dtype=float).reshape(-1)
 
 
 def _finite(field: str, *values: float) -> None:
@@ -223,19 +247,29 @@ def visible_region_msg(t_s: float, origin: np.ndarray, range_m: float, polygon: 
     m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
     m.sensor_origin = Point(x=float(origin[0]), y=float(origin[1]), z=0.0)
     m.range_m = float(range_m)
-    m.polygon = [Point(x=float(x), y=float(y), z=0.0) for x, y in polygon]
+    polygon = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    m.polygon_x_m, m.polygon_y_m = _doubles(polygon[:, 0]), _doubles(polygon[:, 1])
     return m
 
 
 def visible_region_from_msg(m: pm.VisibleRegion) -> tuple[np.ndarray, float, np.ndarray]:
     """(sensor origin [2], range [m], polygon [K, 2])."""
     origin = np.array([m.sensor_origin.x, m.sensor_origin.y])
-    poly = np.array([[p.x, p.y] for p in m.polygon], dtype=float).reshape(-1, 2)
-    if len(poly) < 3:
-        raise BadMessage(f'polygon: expected at least 3 points, got {len(poly)}')
+    xs, ys = _floats(m.polygon_x_m), _floats(m.polygon_y_m)
+    if len(xs) != len(ys):
+        raise BadMessage(f'polygon_x_m/polygon_y_m: expected arrays of one length, got '
+                         f'{len(xs)} and {len(ys)}')
+    if len(xs) < 3:
+        raise BadMessage(f'polygon: expected at least 3 points, got {len(xs)}')
+    poly = np.stack([xs, ys], axis=1)
     if not (np.isfinite(poly).all() and np.isfinite(origin).all()):
         raise BadMessage('polygon/sensor_origin: expected finite coordinates')
     return origin, float(m.range_m), poly
+
+
+# ObservedAgent's history arrays, in the order of the columns of `ObservedAgent.history`.
+HISTORY_FIELDS = ('history_time_s', 'history_x_m', 'history_y_m', 'history_speed_mps',
+                  'history_yaw_rad')
 
 
 def observed_agents_msg(t_s: float, agents: Sequence[ObservedAgent],
@@ -246,15 +280,28 @@ def observed_agents_msg(t_s: float, agents: Sequence[ObservedAgent],
         o = pm.ObservedAgent()
         o.state = _agent_state(a.agent_id, a.agent_class, np.array(
             [a.x_m, a.y_m, a.yaw_rad, a.v_mps, a.length_m, a.width_m]), a.a_mps2)
-        for t, x, y, v, yaw in a.history:
-            h = pm.AgentState(id=int(a.agent_id), agent_class=CLASS_CODES[a.agent_class])
-            h.pose = pose(x, y, yaw)
-            h.speed_mps, h.length_m, h.width_m = float(v), float(a.length_m), float(a.width_m)
-            o.history.append(h)
-        o.history_time_s = [float(t) for t in a.history[:, 0]]
+        history = np.asarray(a.history, dtype=float).reshape(-1, len(HISTORY_FIELDS))
+        for name, column in zip(HISTORY_FIELDS, history.T):
+            setattr(o, name, _doubles(column))
         o.time_since_seen_s = float(a.time_since_seen_s)
         m.agents.append(o)
     return m
+
+
+def _columns(holder, names: Sequence[str], field: str, least: int) -> list[np.ndarray]:
+    """Parallel float64[] fields `names` of `holder`: finite, of one length, at least `least`
+    entries, the first of them (a time) strictly increasing."""
+    cols = [_floats(getattr(holder, name)) for name in names]
+    lengths = [len(c) for c in cols]
+    if len(set(lengths)) != 1 or lengths[0] < least:
+        raise BadMessage(f'{field}.{"/".join(names)}: expected arrays of one length (at least '
+                         f'{least}), got lengths {lengths}')
+    if not all(np.isfinite(c).all() for c in cols):
+        raise BadMessage(f'{field}.{"/".join(names)}: expected finite numbers')
+    if (np.diff(cols[0]) <= 0.0).any():
+        raise BadMessage(f'{field}.{names[0]}: expected strictly increasing times (oldest '
+                         f'first)')
+    return cols
 
 
 def observed_agents_from_msg(m: pm.ObservedAgentArray) -> tuple[ObservedAgent, ...]:
@@ -262,23 +309,16 @@ def observed_agents_from_msg(m: pm.ObservedAgentArray) -> tuple[ObservedAgent, .
     for k, o in enumerate(m.agents):
         field = f'agents[{k}]'
         row = _agent_row(o.state, f'{field}.state')
-        times = np.asarray(o.history_time_s, dtype=float)
-        if len(times) != len(o.history) or len(times) == 0:
-            raise BadMessage(f'{field}.history_time_s: expected one time per history entry '
-                             f'(at least one), got {len(times)} for {len(o.history)}')
-        if (np.diff(times) <= 0.0).any() or not np.isfinite(times).all():
-            raise BadMessage(f'{field}.history_time_s: expected strictly increasing finite '
-                             f'times (oldest first)')
-        hist = []
-        for j, (t, h) in enumerate(zip(times.tolist(), o.history)):
-            x, y, yaw = _pose_xy_yaw(h.pose, f'{field}.history[{j}].pose')
-            _finite(f'{field}.history[{j}].speed_mps', h.speed_mps)
-            hist.append((t, x, y, h.speed_mps, yaw))
+        history = np.stack(_columns(o, HISTORY_FIELDS, field, 1), axis=1)
         _finite(f'{field}.time_since_seen_s', o.time_since_seen_s)
         out.append(ObservedAgent(int(o.state.id), CLASS_NAMES[o.state.agent_class], row[0],
                                  row[1], row[2], row[3], float(o.state.acceleration_mps2),
-                                 row[4], row[5], np.array(hist), float(o.time_since_seen_s)))
+                                 row[4], row[5], history, float(o.time_since_seen_s)))
     return tuple(out)
+
+
+# PredictedTrajectory's arrays, in the order of `Prediction`'s arguments.
+PREDICTION_FIELDS = ('t_s', 'x_m', 'y_m', 'yaw_rad', 'speed_mps')
 
 
 def predictions_msg(t_s: float, predictions: Sequence[Prediction],
@@ -287,8 +327,8 @@ def predictions_msg(t_s: float, predictions: Sequence[Prediction],
     m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
     for p in predictions:
         pt = pm.PredictedTrajectory(agent_id=int(p.agent_id), probability=float(p.probability))
-        pt.points = _points(p.t_s - t_s, p.x_m, p.y_m, p.yaw_rad, p.v_mps,
-                            np.zeros_like(p.v_mps))
+        for name, values in zip(PREDICTION_FIELDS, (p.t_s, p.x_m, p.y_m, p.yaw_rad, p.v_mps)):
+            setattr(pt, name, _doubles(values))
         m.predictions.append(pt)
     return m
 
@@ -297,12 +337,11 @@ def predictions_from_msg(m: pm.PredictionArray,
                          sizes: dict[int, tuple[float, float]]) -> list[Prediction]:
     """Predictions of a PredictionArray; `sizes` (length, width) by agent id come from the
     observed agents of the same step."""
-    t0 = seconds(m.header.stamp)
     out = []
     for k, p in enumerate(m.predictions):
         if p.agent_id not in sizes:
             raise BadMessage(f'predictions[{k}].agent_id: {p.agent_id} is not an observed agent')
-        t, x, y, yaw, v, _ = _arrays(p.points, f'predictions[{k}].points', t0)
+        t, x, y, yaw, v = _columns(p, PREDICTION_FIELDS, f'predictions[{k}]', 2)
         out.append(Prediction(int(p.agent_id), t, x, y, yaw, v, *sizes[p.agent_id],
                               probability=float(p.probability)))
     return out
@@ -312,12 +351,13 @@ def predictions_from_msg(m: pm.PredictionArray,
 
 def _points(tau: np.ndarray, x, y, yaw, v, a) -> list[pm.TrajectoryPoint]:
     pts = []
-    for k in range(len(tau)):
+    for tau_k, x_k, y_k, yaw_k, v_k, a_k in zip(np.asarray(tau).tolist(), np.asarray(x).tolist(),
+                                                np.asarray(y).tolist(), np.asarray(yaw).tolist(),
+                                                np.asarray(v).tolist(), np.asarray(a).tolist()):
         pt = pm.TrajectoryPoint()
-        pt.time_from_start = duration(float(tau[k]))
-        pt.pose = pose(x[k], y[k], yaw[k])
-        pt.longitudinal_velocity_mps = float(v[k])
-        pt.acceleration_mps2 = float(a[k])
+        _set_stamp(pt.time_from_start, int(round(tau_k * 1e9)))
+        _set_pose(pt.pose, x_k, y_k, yaw_k)
+        pt.longitudinal_velocity_mps, pt.acceleration_mps2 = v_k, a_k
         pts.append(pt)
     return pts
 
@@ -357,10 +397,12 @@ def path_msg(traj: Trajectory, t_s: float, frame_id: str = 'map') -> Path:
     """The trajectory as a nav_msgs/Path whose poses carry their own (absolute) stamps."""
     m = Path()
     m.header.stamp, m.header.frame_id = stamp(t_s), frame_id
-    for k in range(len(traj)):
+    for t, x, y, yaw in zip(traj.t_s.tolist(), traj.x_m.tolist(), traj.y_m.tolist(),
+                            traj.yaw_rad.tolist()):
         ps = PoseStamped()
-        ps.header.stamp, ps.header.frame_id = stamp(float(traj.t_s[k])), frame_id
-        ps.pose = pose(traj.x_m[k], traj.y_m[k], traj.yaw_rad[k])
+        _set_stamp(ps.header.stamp, int(round(t * 1e9)))
+        ps.header.frame_id = frame_id
+        _set_pose(ps.pose, x, y, yaw)
         m.poses.append(ps)
     return m
 

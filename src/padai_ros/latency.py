@@ -14,19 +14,42 @@ volatile (`qos.PROBE`), as the sim's are: a transient local one would not match 
 volatile publisher (rclpy's default), which would then answer no tick at all. An outside
 planner may answer the ego state alone, before the status has arrived here: such an answer
 (one that came after the previous tick's status) counts as 0 ms.
+
+Both probes time a message when its bytes arrive: they subscribe raw and read the header stamp
+from the serialised message (`header_stamp_ns`), so the figure does not include the probe's
+own conversion of a 55-point trajectory into Python objects (about 1 ms on the development
+machine), which no node of the chain waits for.
 """
 
 from __future__ import annotations
 
+import struct
 import time
 
 import numpy as np
 from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.convert import nanoseconds
+
+
+# CDR encapsulations whose first field starts right after the 4-byte encapsulation header:
+# plain CDR and XCDR2 of a final type (ROS 2's messages), big and little endian.
+_CDR_BYTE_ORDER = {0x0000: '>', 0x0001: '<', 0x0006: '>', 0x0007: '<'}
+
+
+def header_stamp_ns(raw: bytes, kind: type) -> int:
+    """The header stamp [ns] of a serialised message of type `kind` whose first field is a
+    std_msgs/Header: read from the bytes after the encapsulation header (int32 sec, uint32
+    nanosec); any other encapsulation goes through rclpy's full deserialisation."""
+    order = _CDR_BYTE_ORDER.get(int.from_bytes(raw[:2], 'big')) if len(raw) >= 12 else None
+    if order is None:
+        return nanoseconds(deserialize_message(raw, kind).header.stamp)
+    sec, nanosec = struct.unpack_from(order + 'iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 class TickLatency:
@@ -39,8 +62,10 @@ class TickLatency:
         self.dropped = 0  # ticks of finished episodes that were never answered
         self.early: set[int] = set()  # stamps [ns] of answers that came before their tick
         node.create_subscription(pm.EpisodeStatus, status_topic, self.on_status, qos.OBSERVER)
-        node.create_subscription(pm.Trajectory, trajectory_topic, self.on_trajectory, qos.PROBE)
-        node.create_subscription(Path, path_topic, self.on_trajectory, qos.PROBE)
+        for kind, topic in ((pm.Trajectory, trajectory_topic), (Path, path_topic)):
+            node.create_subscription(
+                kind, topic, lambda raw, k=kind: self.on_answer(header_stamp_ns(raw, k)),
+                qos.PROBE, raw=True)
 
     def on_status(self, msg: pm.EpisodeStatus) -> None:
         if msg.step == 0:  # a new episode: its stamps start again from 0
@@ -55,8 +80,8 @@ class TickLatency:
             else:
                 self.latencies_s.append(0.0)
 
-    def on_trajectory(self, msg: pm.Trajectory | Path) -> None:
-        stamp_ns = nanoseconds(msg.header.stamp)
+    def on_answer(self, stamp_ns: int) -> None:
+        """A trajectory or path stamped `stamp_ns` arrived."""
         sent = self.ticks.pop(stamp_ns, None)
         if sent is not None:
             self.latencies_s.append(time.monotonic() - sent)
@@ -106,11 +131,12 @@ class TickBreakdown:
         self.steps: list[dict[str, float]] = []  # per step: topic -> wall arrival [s]
         self._open: dict[int, dict[str, float]] = {}  # stamp [ns] -> the step's arrivals
         for topic, (_, kind) in zip(self.topics, CHAIN):
-            node.create_subscription(kind, topic, lambda msg, t=topic: self._arrived(t, msg),
-                                     qos.PROBE)
+            node.create_subscription(
+                kind, topic, lambda raw, t=topic, k=kind: self._arrived(t, raw, k), qos.PROBE,
+                raw=True)
 
-    def _arrived(self, topic: str, msg) -> None:
-        now, stamp = time.monotonic(), nanoseconds(msg.header.stamp)
+    def _arrived(self, topic: str, raw: bytes, kind: type) -> None:
+        now, stamp = time.monotonic(), header_stamp_ns(raw, kind)
         if topic == self.first:  # a new step (stamps restart with each episode)
             done = self._open.pop(stamp, None)
             if done is not None and len(self.steps) < self.keep:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import gc
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -248,7 +249,9 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
               close: Callable[[Node], str] | None = None) -> int:
     """Initialise rclpy, make the node, report it ready (`report_ready`) and spin it until
     shutdown (Ctrl-C, SIGTERM), or until the future `until(node)` is done; then `close(node)`
-    (its return value is logged) and clean up. An error of a type in `errors` (a bad
+    (its return value is logged) and clean up. Before it spins, everything the node holds
+    from its start (modules, models, the map) goes out of the garbage collector's sight
+    (`freeze_start_up`), so that no collection pauses a tick for the heap of the imports. An error of a type in `errors` (a bad
     parameter, path or file) while the node is made is one line on stderr, `<node>: <error>`,
     and exit status 1 (an error while it spins keeps its traceback: that is a bug); other exits
     are 0."""
@@ -261,6 +264,7 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
             name = getattr(make, '__name__', 'node')
             print(f'{_snake(name)}: {err}', file=sys.stderr)
             return 1
+        freeze_start_up()
         report_ready(node)
         if until is None:
             rclpy.spin(node)
@@ -276,6 +280,16 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def freeze_start_up() -> None:
+    """Collect once, then move every object alive now into the collector's permanent
+    generation (`gc.freeze`): torch, the ROS and the planner's modules leave some 190,000
+    tracked objects, which each full collection would otherwise walk (about 60-170 ms on the
+    development machine, a tick's latency many times over); what a tick makes is still
+    collected as before."""
+    gc.collect()
+    gc.freeze()
 
 
 def report_ready(node: Node) -> None:

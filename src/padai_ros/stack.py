@@ -114,6 +114,7 @@ class EpisodeRunner:
         from padai_msgs.srv import ResetEpisode
         from padai_ros import qos
         from padai_ros.latency import TickBreakdown, TickLatency
+        from padai_ros.node import freeze_start_up
 
         self._request, self._running = ResetEpisode.Request, EpisodeStatus.RUNNING
         self._outcomes = {EpisodeStatus.SUCCESS: 'success', EpisodeStatus.COLLISION: 'collision',
@@ -151,6 +152,7 @@ class EpisodeRunner:
         self.latency = TickLatency(self.node, trajectory_topic=trajectory)
         self.breakdown = (TickBreakdown(self.node, trajectory_topic=trajectory) if self.profile
                           else None)
+        freeze_start_up()  # as every node does: no full collection walks the imports' heap
         return self
 
     def _keeper(self, topic: str, store: list) -> Callable:

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message, serialize_message
 
 from padai.planners import make_planner
 from padai.sim.simulator import Simulator
@@ -40,6 +41,11 @@ def crossroad_episode(steps=65):
     return sim, planner, obs
 
 
+def wire(msg):
+    """A message through rclpy's serialisation (CDR) and back, as a subscriber takes it."""
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
 def test_world_and_perception_round_trip_exactly():
     sim, _, observations = crossroad_episode()
     obs = observations[-1]
@@ -54,11 +60,12 @@ def test_world_and_perception_round_trip_exactly():
                  (back.footprints, world.footprints)):
         np.testing.assert_array_equal(a, b)
     assert back.classes == world.classes
-    origin, range_m, poly = convert.visible_region_from_msg(convert.visible_region_msg(
-        obs.t_s, obs.sensor_xy, 100.0, obs.visible_region))
+    origin, range_m, poly = convert.visible_region_from_msg(wire(convert.visible_region_msg(
+        obs.t_s, obs.sensor_xy, 100.0, obs.visible_region)))
     np.testing.assert_array_equal(poly, obs.visible_region)
     np.testing.assert_array_equal(origin, obs.sensor_xy)
-    agents = convert.observed_agents_from_msg(convert.observed_agents_msg(obs.t_s, obs.agents))
+    agents = convert.observed_agents_from_msg(wire(convert.observed_agents_msg(obs.t_s,
+                                                                               obs.agents)))
     assert len(agents) == len(obs.agents)
     for a, b in zip(agents, obs.agents):
         np.testing.assert_array_equal(a.history, b.history)
@@ -72,7 +79,7 @@ def test_trajectory_and_predictions_round_trip():
     _, planner, observations = crossroad_episode(10)
     obs = observations[-1]
     traj = planner.plan(obs)
-    back = convert.trajectory_from_msg(convert.trajectory_msg(traj, obs.t_s))
+    back = convert.trajectory_from_msg(wire(convert.trajectory_msg(traj, obs.t_s)))
     for name in ('x_m', 'y_m', 'yaw_rad', 'v_mps', 'a_mps2'):
         np.testing.assert_array_equal(getattr(back, name), getattr(traj, name))
     np.testing.assert_allclose(back.t_s, traj.t_s, atol=1e-9)  # integer nanoseconds
@@ -80,11 +87,13 @@ def test_trajectory_and_predictions_round_trip():
     from padai.prediction.predictor import ConstantVelocityPredictor
     preds = ConstantVelocityPredictor().predict(obs.agents, obs.t_s, 1.0, 0.1)
     sizes = {a.agent_id: (a.length_m, a.width_m) for a in obs.agents}
-    got = convert.predictions_from_msg(convert.predictions_msg(obs.t_s, preds), sizes)
-    for p, q in zip(got, preds):
-        np.testing.assert_array_equal(p.x_m, q.x_m)
-        np.testing.assert_allclose(p.t_s, q.t_s, atol=1e-9)
-        assert (p.length_m, p.width_m) == (q.length_m, q.width_m)
+    got = convert.predictions_from_msg(wire(convert.predictions_msg(obs.t_s, preds)), sizes)
+    assert len(got) == len(preds)
+    for p, q in zip(got, preds):  # flat float64 arrays: the predictor's numbers, times too
+        for name in ('t_s', 'x_m', 'y_m', 'yaw_rad', 'v_mps'):
+            np.testing.assert_array_equal(getattr(p, name), getattr(q, name))
+        assert (p.agent_id, p.probability, p.length_m, p.width_m) == (
+            q.agent_id, q.probability, q.length_m, q.width_m)
 
 
 def test_path_with_stamped_poses_becomes_a_trajectory():
@@ -105,11 +114,23 @@ def test_malformed_messages_name_the_field():
         convert.ego_state_from_msg(ego)
     with pytest.raises(BadMessage, match='polygon: expected at least 3 points'):
         convert.visible_region_from_msg(pm.VisibleRegion())
-    o = pm.ObservedAgent(history=[pm.AgentState(length_m=4.0, width_m=2.0)] * 2,
-                         history_time_s=[1.0, 0.9])
+    with pytest.raises(BadMessage, match='polygon_x_m/polygon_y_m: expected arrays of one'):
+        convert.visible_region_from_msg(pm.VisibleRegion(polygon_x_m=[0.0, 1.0, 1.0],
+                                                         polygon_y_m=[0.0, 1.0]))
+    o = pm.ObservedAgent(**{name: [1.0, 0.9] for name in convert.HISTORY_FIELDS})
     o.state.length_m, o.state.width_m = 4.0, 2.0
     with pytest.raises(BadMessage, match=r'agents\[0\].history_time_s: expected strictly'):
         convert.observed_agents_from_msg(pm.ObservedAgentArray(agents=[o]))
+    o.history_time_s, o.history_yaw_rad = [0.9, 1.0], [0.0]
+    with pytest.raises(BadMessage, match=r'agents\[0\].history_time_s/.*\[2, 2, 2, 2, 1\]'):
+        convert.observed_agents_from_msg(pm.ObservedAgentArray(agents=[o]))
+    o.history_yaw_rad = [0.0, float('nan')]
+    with pytest.raises(BadMessage, match=r'agents\[0\].history_time_s/.*finite'):
+        convert.observed_agents_from_msg(pm.ObservedAgentArray(agents=[o]))
+    p = pm.PredictedTrajectory(agent_id=3, probability=1.0,
+                               **{name: [0.0] for name in convert.PREDICTION_FIELDS})
+    with pytest.raises(BadMessage, match=r'predictions\[0\].t_s/.*at least 2'):
+        convert.predictions_from_msg(pm.PredictionArray(predictions=[p]), {3: (4.0, 2.0)})
     traj = pm.Trajectory(points=[pm.TrajectoryPoint(), pm.TrajectoryPoint()])
     with pytest.raises(BadMessage, match='strictly increasing time_from_start'):
         convert.trajectory_from_msg(traj)

@@ -3,6 +3,8 @@ breakdown of `--profile-ticks` times every message of a step from the step's ego
 matched by stamp, and starts again when the stamps do (a new episode)."""
 
 import pytest
+from nav_msgs.msg import Path
+from rclpy.serialization import serialize_message
 
 from padai_msgs import msg as pm
 from padai_ros import latency, topics
@@ -14,16 +16,38 @@ class StubNode:
     def __init__(self):
         self.callbacks = {}
 
-    def create_subscription(self, kind, topic, callback, qos):
-        self.callbacks[topic] = (kind, callback)
+    def create_subscription(self, kind, topic, callback, qos, raw=False):
+        self.callbacks[topic] = (kind, callback, raw)
+
+
+def stamped(kind, stamp_ns):
+    msg = kind()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
+    return msg
 
 
 def send(node, clock, topic, stamp_ns, at_s):
-    kind, callback = node.callbacks[topic]
-    msg = kind()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10 ** 9)
+    kind, callback, raw = node.callbacks[topic]
+    msg = stamped(kind, stamp_ns)
     clock.now = at_s
-    callback(msg)
+    callback(serialize_message(msg) if raw else msg)
+
+
+@pytest.mark.parametrize('kind', [kind for _, kind in latency.CHAIN] + [Path])
+def test_the_stamp_is_read_from_the_serialised_bytes(kind):
+    for stamp_ns in (0, 100_000_000, 12 * 10 ** 9 + 345, 2 ** 31 * 10 ** 9 - 1):
+        assert latency.header_stamp_ns(serialize_message(stamped(kind, stamp_ns)),
+                                       kind) == stamp_ns
+
+
+def test_an_unknown_encapsulation_is_deserialised(monkeypatch):
+    raw = bytearray(serialize_message(stamped(pm.Trajectory, 5)))
+    raw[:2] = b'\x00\x03'  # PL_CDR_LE: parameter lists, not read by hand
+    seen = []
+    monkeypatch.setattr(latency, 'deserialize_message',
+                        lambda data, kind: seen.append(kind) or stamped(kind, 7))
+    assert latency.header_stamp_ns(bytes(raw), pm.Trajectory) == 7
+    assert seen == [pm.Trajectory]
 
 
 class Clock:

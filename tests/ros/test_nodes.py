@@ -168,10 +168,8 @@ def test_prediction_node_drops_a_history_out_of_order():
         bad = convert.observed_agents_msg(0.0, ())
         bad.header = world.steps[k]['observed'].header
         bad.agents = list(world.steps[k]['observed'].agents)
-        bad.agents[0].history_time_s = list(reversed(bad.agents[0].history_time_s))
-        if len(bad.agents[0].history_time_s) < 2:
-            bad.agents[0].history_time_s = [1.0, 0.5]
-            bad.agents[0].history = [bad.agents[0].state] * 2
+        for name in convert.HISTORY_FIELDS:  # two entries, the newer first
+            setattr(bad.agents[0], name, [1.0, 0.5])
         feed.send(world.steps[k], observed=bad)
         feed.send(world.steps[k + 1])
         feed.expect(1, 'the predictions of the good step')
