@@ -249,12 +249,12 @@ def spin_node(make: Callable[[], Node], args: list[str] | None = None, *,
               close: Callable[[Node], str] | None = None) -> int:
     """Initialise rclpy, make the node, report it ready (`report_ready`) and spin it until
     shutdown (Ctrl-C, SIGTERM), or until the future `until(node)` is done; then `close(node)`
-    (its return value is logged) and clean up. Before it spins, everything the node holds
-    from its start (modules, models, the map) goes out of the garbage collector's sight
-    (`freeze_start_up`), so that no collection pauses a tick for the heap of the imports. An error of a type in `errors` (a bad
-    parameter, path or file) while the node is made is one line on stderr, `<node>: <error>`,
-    and exit status 1 (an error while it spins keeps its traceback: that is a bug); other exits
-    are 0."""
+    (its return value is logged) and clean up. Before it spins, everything the node holds from
+    its start (modules, models, the map) goes out of the garbage collector's sight
+    (`freeze_start_up`), so that no collection pauses a tick to walk the imports' heap. An
+    error of a type in `errors` (a bad parameter, path or file) while the node is made is one
+    line on stderr, `<node>: <error>`, and exit status 1 (an error while it spins keeps its
+    traceback: that is a bug); other exits are 0."""
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     try:
