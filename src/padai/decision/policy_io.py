@@ -76,6 +76,9 @@ class EnvConfig:
     sensor_ranges_m: tuple[float, ...] = ()
     """Sensor ranges drawn from (uniformly) at reset, one simulator each: training across
     sensors (docs/variants.md); empty: the scenario's own range only."""
+    also_scenarios: tuple[str, ...] = ()
+    """Further scenarios the policy was made for besides `scenario` (a student distilled from
+    several scenarios' policies, `padai distill`); the planner does not warn in them."""
 
     def __post_init__(self):
         if not 0.0 <= self.curriculum_start_bias <= 1.0:

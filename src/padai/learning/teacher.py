@@ -152,11 +152,22 @@ class Demonstrations:
     episodes: int
 
 
+# What labels a decision: (the env, its policy observation) -> the clean action in [-1, 1].
+Labeler = Callable[[PadaiEnv, dict], np.ndarray]
+
+
+def scripted_labeler(name: str) -> Labeler:
+    """The scripted teacher called `name` (TEACHERS), on the perceived observation."""
+    teacher = TEACHERS[name]()
+    return lambda env, obs: env.end_conditions.to_action(*teacher(env.last_observation))
+
+
 def collect(make_env: Callable[[], PadaiEnv], config: PretrainConfig, seed: int,
-            gamma: float) -> Demonstrations:
-    """Roll the teacher out (noisy) for config.episodes episodes from `seed`."""
+            gamma: float, label: Labeler | None = None) -> Demonstrations:
+    """Roll a teacher out (noisy) for config.episodes episodes from `seed`: `label` (another
+    policy, `padai.learning.distill`), or else the scripted teacher config.teacher."""
     env = make_env()
-    teacher = TEACHERS[config.teacher]()
+    label = label or scripted_labeler(config.teacher)
     rng = np.random.default_rng(seed)
     obs_list, actions, returns, successes = [], [], [], 0
     try:
@@ -164,10 +175,10 @@ def collect(make_env: Callable[[], PadaiEnv], config: PretrainConfig, seed: int,
             obs, _ = env.reset(seed=seed * 100_003 + k)
             rewards, done, info = [], False, {}
             while not done:
-                label = env.end_conditions.to_action(*teacher(env.last_observation))
-                act = np.clip(label + rng.normal(0.0, config.action_noise, 2), -1.0, 1.0)
+                clean = np.asarray(label(env, obs), dtype=np.float64)
+                act = np.clip(clean + rng.normal(0.0, config.action_noise, 2), -1.0, 1.0)
                 obs_list.append(obs)
-                actions.append(label)
+                actions.append(clean)
                 obs, reward, terminated, truncated, info = env.step(act)
                 rewards.append(float(reward))
                 done = terminated or truncated

@@ -147,7 +147,8 @@ class PadaiPlanner:
 
     def reset(self, scenario: Scenario) -> None:
         """Forget the previous episode."""
-        if self.config.scenario not in (scenario.name, scenario.file):
+        made_for = (self.config.scenario, *self.config.also_scenarios)
+        if scenario.name not in made_for and scenario.file not in made_for:
             warnings.warn(f'{self.checkpoint}: trained on {self.config.scenario}, planning in '
                           f'{scenario.name}', stacklevel=2)
         self.decisions = []

@@ -168,6 +168,27 @@ def cmd_export(args: argparse.Namespace) -> int:
 BENCH_PARTS = ('sim', 'env', 'planners', 'padai', 'gate', 'ros', 'faults', 'train')
 
 
+def cmd_distill(args: argparse.Namespace) -> int:
+    from padai.learning.distill import distill, DistillConfig
+    from padai.shipped import shipped_policy
+
+    teachers = {}
+    for item in args.teacher or ['overtake', 't_intersection', 'crossroad']:
+        name, _, path = item.partition('=')
+        path = path or shipped_policy(name)
+        if path is None or not Path(path).is_file():
+            raise ConfigError(f'--teacher {item}: no checkpoint (give SCENARIO=PATH)')
+        teachers[name] = Path(path)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    distill(teachers, DistillConfig(**given(args, 'episodes', 'epochs', 'seed', 'action_noise')),
+            args.out, init=args.init)
+    print(f'wrote {args.out}')
+    return 0
+
+
 def cmd_convert_rllib(args: argparse.Namespace) -> int:
     from padai.learning.rllib_engine import convert_checkpoint
 
@@ -336,6 +357,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help='default: the checkpoint path with suffix .onnx (where the padai '
                    'planner looks)')
     p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser('distill', help='one student policy for several scenarios, cloned from '
+                       "each scenario's teacher policy (padai.learning.distill)")
+    p.add_argument('--teacher', action='append', metavar='SCENARIO[=CHECKPOINT]',
+                   help='a scenario and its teacher, repeated (default: the three shipped '
+                   "scenarios with their shipped policies; a bare name: that scenario's)")
+    p.add_argument('--out', type=Path, required=True, help='the student checkpoint to write')
+    config = 'padai.learning.distill:DistillConfig'
+    field_option(p, '--episodes', type=int, owner=f'{config}.episodes',
+                 help='demonstration episodes per scenario')
+    field_option(p, '--epochs', type=int, owner=f'{config}.epochs',
+                 help='passes over the demonstrations')
+    field_option(p, '--action-noise', type=float, owner=f'{config}.action_noise',
+                 help='std of the noise on the executed teacher action')
+    field_option(p, '--seed', type=int, owner=f'{config}.seed',
+                 help='seeds the demonstrations and the cloning')
+    p.add_argument('--init', type=Path, default=None,
+                   help='start the student from this checkpoint (default: the first teacher)')
+    p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
+    p.set_defaults(fn=cmd_distill)
 
     p = sub.add_parser('convert-rllib', help="an RLlib checkpoint of the Pad-AI policy -> the "
                        "project's policy checkpoint (for padai export, padai eval, the ROS "
