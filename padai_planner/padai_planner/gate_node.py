@@ -38,9 +38,9 @@ from padai.prediction.predictor import GivenPredictor
 from padai.types import Observation
 from padai_msgs import msg as pm
 from padai_ros import qos, topics
+from padai_ros.cdr import trajectory_cdr
 from padai_ros.convert import (BadMessage, ego_state_from_msg, line_strips, nanoseconds,
                                observed_agents_from_msg, predictions_from_msg, seconds, stamp,
-                               trajectory_msg,
                                visible_region_from_msg)
 from padai_ros.node import (bounded, declare_parameters, frame_problem, guarded, param,
                             plan_inputs, scenario_and_road, spin_node, StepInputs,
@@ -171,7 +171,7 @@ class GateNode(Node):
 
     def publish(self, t: float, out: GateStep, plan: Plan | None, compute_s: float) -> None:
         f, v = self.p.frame_id, out.verdict
-        self.pub_traj.publish(trajectory_msg(out.trajectory, t, f))
+        self.pub_traj.publish(trajectory_cdr(out.trajectory, t, f))  # trajectory_msg's bytes, fast
         s = v.safety
         msg = pm.GateVerdict(
             passed=v.passed, reason=v.reason, rss_checked=v.checked,

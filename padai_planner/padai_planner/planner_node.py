@@ -41,9 +41,10 @@ from padai.shipped import models_dir, shipped_policy
 from padai.types import EgoState, Observation
 from padai_msgs import msg as pm
 from padai_ros import qos, topics
+from padai_ros.cdr import trajectory_cdr
 from padai_ros.convert import (ego_state_from_msg, line_strips, observed_agents_from_msg,
                                path_msg, predictions_from_msg, seconds, stamp, stop_trajectory,
-                               trajectory_msg, visible_region_from_msg)
+                               visible_region_from_msg)
 from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_node, StepInputs,
                             subscribe_steps)
 
@@ -209,7 +210,7 @@ class PlannerNode(Node):
     def publish(self, t: float, traj: Trajectory, fields: dict, compute_s: float,
                 polygon) -> None:
         f = self.p.frame_id
-        self.pub_traj.publish(trajectory_msg(traj, t, f))
+        self.pub_traj.publish(trajectory_cdr(traj, t, f))  # trajectory_msg's bytes, fast
         # The path and the markers (for other stacks, RViz, a bag) only while someone listens:
         # building them costs more than the planning (scripts/profile_nodes.py, docs/ros.md).
         if self.pub_path.get_subscription_count():
