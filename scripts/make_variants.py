@@ -88,6 +88,18 @@ VALIDATION = {
     't_intersection_sensor_45': ('t_intersection', 'a 45 m sensor range (80 m), for validation', [
         ('  range_m: 80.0\n', '  range_m: 45.0\n'),
     ]),
+    'crossroad_closer_faster': ('crossroad', 'buildings 1 m closer to both roads and crossing '
+                                'cars at 10-16 m/s (8-15), for validation', [
+        ('[[-60.0, -60.0], [-5.5, -60.0], [-5.5, -5.5], [-60.0, -5.5]]',
+         '[[-60.0, -60.0], [-4.5, -60.0], [-4.5, -4.5], [-60.0, -4.5]]'),
+        ('[[5.5, -60.0], [60.0, -60.0], [60.0, -5.5], [5.5, -5.5]]',
+         '[[4.5, -60.0], [60.0, -60.0], [60.0, -4.5], [4.5, -4.5]]'),
+        ('[[-60.0, 5.5], [-5.5, 5.5], [-5.5, 60.0], [-60.0, 60.0]]',
+         '[[-60.0, 4.5], [-4.5, 4.5], [-4.5, 60.0], [-60.0, 60.0]]'),
+        ('[[5.5, 5.5], [60.0, 5.5], [60.0, 60.0], [5.5, 60.0]]',
+         '[[4.5, 4.5], [60.0, 4.5], [60.0, 60.0], [4.5, 60.0]]'),
+        ('        desired_speed_mps: [8.0, 15.0]\n', '        desired_speed_mps: [10.0, 16.0]\n'),
+    ]),
     't_intersection_closer_faster': ('t_intersection', 'buildings 1 m closer to both roads and '
                                      'side cars at 10-16 m/s (8-15), for validation', [
         ('[[-60.0, -60.0], [-5.5, -60.0], [-5.5, -5.5], [-60.0, -5.5]]',
