@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 engines variants gate ablations clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 engines variants all-scenarios gate ablations clean distclean
 
 # EXTRAS=rllib also installs the optional Ray RLlib engine (requirements-rllib.lock); CI does.
 EXTRAS ?=
@@ -103,6 +103,22 @@ variants: setup
 	padai report $(VARIANT_DIR)/*.json --figures 0 -o $(VARIANT_DIR)/report && \
 	padai report $(VARIANT_DIR)/*-padai.json -o docs/img/variants && \
 	python scripts/variants_table.py -o $(VARIANT_DIR)/table.md
+
+# The distilled all-scenario policy (models/all_scenarios/TRAINING.md): its test ranges and the
+# scenario variants -> results/all_scenarios/. The policy itself: `padai distill` as written there.
+ALL_DIR ?= results/all_scenarios
+all-scenarios: setup
+	$(IN_ENV) mkdir -p $(ALL_DIR)/seeds_1000 $(ALL_DIR)/seeds_5000 $(ALL_DIR)/variants && \
+	ckpt=models/all_scenarios/policy.pt; \
+	for s in overtake t_intersection crossroad; do for seed in 1000 5000; do \
+	  padai eval --scenario $$s --planner padai --checkpoint $$ckpt --episodes 100 --seed $$seed \
+	    --workers $(BASELINE_WORKERS) --json $(ALL_DIR)/seeds_$$seed/$$s-padai.json || exit 1; \
+	done; done; \
+	for f in src/padai/world/scenarios/variants/*.yaml; do v=$$(basename $$f .yaml); \
+	  padai eval --scenario variants/$$v --planner padai --checkpoint $$ckpt \
+	    --episodes $(VARIANT_EPISODES) --seed 1000 --workers $(BASELINE_WORKERS) \
+	    --json $(ALL_DIR)/variants/$$v-padai.json || exit 1; \
+	done
 
 # The safety gate's table (docs/safety_gate.md): EMP and constant speed behind the gate
 # in-process (padai eval --gate), and the outside example planner (examples/lane_follower.py)

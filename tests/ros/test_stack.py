@@ -577,6 +577,26 @@ def test_shipped_stack_matches_the_in_process_evaluation(tmp_path):
     assert seeds == [1001] * first + [1002] * (steps - first)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize('scenario, seed', [('overtake', 1002), ('crossroad', 1003)])
+def test_the_all_scenario_policy_over_ros_matches_the_in_process_run(tmp_path, scenario, seed):
+    """The distilled all-scenario policy (models/all_scenarios/) in the lockstep stack drives
+    the episode padai eval drives with it, in two of its scenarios."""
+    out = tmp_path / 'stack.json'
+    checkpoint = str(REPO_ROOT / 'models' / 'all_scenarios' / 'policy.pt')
+    proc = stack_up('--scenario', scenario, '--planner', 'padai', '--checkpoint', checkpoint,
+                    '--seed', seed, '--json', out)
+    _, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stderr
+    ros = load_results(out)
+    ref = evaluate(EvalConfig(scenario, 'padai', checkpoint, episodes=1, seed=seed))
+    (run,), (want,) = ros['runs'], ref['runs']
+    assert run['refused_steps'] == 0 and run['outcome'] == 'success', run
+    assert run['mean_speed_mps'] == pytest.approx(want['mean_speed_mps'], abs=1e-12)
+    assert {k: v for k, v in run.items() if k != 'mean_speed_mps'} == {
+        k: v for k, v in want.items() if k != 'mean_speed_mps'}
+
+
 def test_the_orchestrator_waits_for_every_project_node_to_report_ready():
     """A node of the project's packages in the graph, with its service up, is not ready until
     it has reported so on /padai/node_ready (once made: its model loaded); a late report is
