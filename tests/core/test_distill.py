@@ -7,8 +7,9 @@ import torch
 
 from padai.config import ConfigError
 from padai.decision.policy_io import EnvConfig
-from padai.learning.distill import distill, DistillConfig, policy_labeler
+from padai.learning.distill import distill, policy_labeler
 from padai.learning.env import PadaiEnv
+from padai.learning.teacher import PretrainConfig
 from padai.model.checkpoint import initial_checkpoint, load_checkpoint, policy_from_checkpoint
 from padai.model.policy import PolicyConfig
 from padai.planners import make_planner
@@ -17,7 +18,7 @@ from padai.world.scenario import load_scenario
 
 pytestmark = pytest.mark.slow  # distils twice: about 15 s on the idle development machine
 
-TINY = DistillConfig(episodes=1, epochs=2, seed=3)
+TINY = PretrainConfig(episodes=1, epochs=2)
 
 
 def teachers():
@@ -27,7 +28,7 @@ def teachers():
 @pytest.fixture(scope='module')
 def student(tmp_path_factory):
     out = tmp_path_factory.mktemp('distill') / 'student.pt'
-    scalars = distill(teachers(), TINY, out, log=lambda line: None)
+    scalars = distill(teachers(), TINY, out, seed=3, log=lambda line: None)
     return out, scalars
 
 
@@ -51,7 +52,7 @@ def test_the_student_serves_every_teachers_scenario(student):
 def test_distillation_is_deterministic_and_moves_the_weights(student, tmp_path):
     out, _ = student
     again = tmp_path / 'again.pt'
-    distill(teachers(), TINY, again, log=lambda line: None)
+    distill(teachers(), TINY, again, seed=3, log=lambda line: None)
     a, b = load_checkpoint(out)['model'], load_checkpoint(again)['model']
     assert all(torch.equal(a[k], b[k]) for k in a)
     init = load_checkpoint(shipped_policy('t_intersection'))['model']

@@ -9,7 +9,10 @@ teacher's path get labels too (DART), every decision labelled with the teacher's
 deterministic action. The student's actor mean is fitted to all labels and its critic to the
 discounted returns (`teacher.behaviour_clone`, as the scripted overtake teacher's kick-start).
 
-    student = distill({'overtake': 'models/overtake/policy.pt', ...}, DistillConfig(), out)
+    student = distill({'overtake': 'models/overtake/policy.pt', ...}, PretrainConfig(), out)
+
+The collection and cloning settings are `teacher.PretrainConfig`'s (its `teacher`, a scripted
+teacher's name, is not used: the labels come from the teacher policies).
 
 The student's checkpoint is a normal policy checkpoint (`padai export`, `padai eval --planner
 padai --checkpoint`, the ROS planner node); its env settings are the first teacher's, with the
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -34,32 +37,6 @@ from padai.learning.teacher import (behaviour_clone, collect, Demonstrations, La
                                     PretrainConfig)
 from padai.model import obs_to_torch
 from padai.model.checkpoint import load_checkpoint, policy_from_checkpoint, save_checkpoint
-
-
-@dataclass(frozen=True)
-class DistillConfig:
-    """How the student is distilled (the cloning fields are `teacher.PretrainConfig`'s)."""
-
-    episodes: int = 200
-    """Demonstration episodes per scenario (modes drawn as in training)."""
-    action_noise: float = 0.15
-    """Std of the Gaussian noise on the executed (normalised) teacher action."""
-    epochs: int = 30
-    """Passes over the demonstrations of all scenarios."""
-    minibatch: int = 256
-    """Samples per gradient step."""
-    learning_rate: float = 3e-4
-    """Adam learning rate of the cloning."""
-    logstd: float = -1.2
-    """The student's action log-std afterwards (the spread a PPO fine-tuning would start at)."""
-    seed: int = 1
-    """Seeds the demonstrations (scenario k: seed + k) and the cloning."""
-    gamma: float = 0.99
-    """Discount of the critic's returns."""
-
-    def __post_init__(self):
-        if self.episodes < 1 or self.epochs < 1 or self.minibatch < 1:
-            raise ValueError('episodes, epochs and minibatch: expected at least 1')
 
 
 def policy_labeler(checkpoint: Path) -> Labeler:
@@ -84,12 +61,13 @@ def _concat(demos: list[Demonstrations]) -> Demonstrations:
                           sum(d.successes for d in demos), sum(d.episodes for d in demos))
 
 
-def distill(teachers: Mapping[str, Path], config: DistillConfig, out: Path,
-            init: Path | None = None, log=print) -> dict[str, float]:
+def distill(teachers: Mapping[str, Path], config: PretrainConfig, out: Path, seed: int = 1,
+            gamma: float = 0.99, init: Path | None = None, log=print) -> dict[str, float]:
     """Collect each teacher's demonstrations on its scenario (the checkpoint's own env
-    settings), clone them all into one student (initialised from `init`, else from the first
-    teacher) and write its checkpoint to `out`. Returns the cloning's scalars, with each
-    scenario's teacher success rate under the noise and its number of samples."""
+    settings; scenario k from seed + k), clone them all into one student (initialised from
+    `init`, else from the first teacher; critic on returns discounted by `gamma`) and write
+    its checkpoint to `out`. Returns the cloning's scalars, with each scenario's teacher
+    success rate under the noise and its number of samples."""
     if not teachers:
         raise ValueError('teachers: expected at least one scenario and checkpoint')
     ckpts = {name: load_checkpoint(Path(path)) for name, path in teachers.items()}
@@ -106,8 +84,8 @@ def distill(teachers: Mapping[str, Path], config: DistillConfig, out: Path,
         if env_cfg.scenario != name:
             env_cfg = replace(env_cfg, scenario=name)
         t0 = time.perf_counter()
-        got = collect(partial(PadaiEnv, env_cfg), _as_pretrain(config), config.seed + k,
-                      config.gamma, label=policy_labeler(path))
+        got = collect(partial(PadaiEnv, env_cfg), config, seed + k, gamma,
+                      label=policy_labeler(path))
         demos.append(got)
         scalars[f'distill/{name}/teacher_success_rate'] = got.successes / got.episodes
         scalars[f'distill/{name}/samples'] = float(len(got.actions))
@@ -117,7 +95,7 @@ def distill(teachers: Mapping[str, Path], config: DistillConfig, out: Path,
     student, _ = policy_from_checkpoint(Path(init) if init else next(iter(teachers.values())))
     student.train()
     t0 = time.perf_counter()
-    scalars |= behaviour_clone(student, _concat(demos), _as_pretrain(config), config.seed)
+    scalars |= behaviour_clone(student, _concat(demos), config, seed)
     log(f'cloned {len(demos)} scenarios into one student in {time.perf_counter() - t0:.0f} s: '
         f'actor MSE {scalars["pretrain/actor_mse"]:.4f}')
     env = to_plain(replace(env_config_of(first, 'first teacher'),
@@ -126,16 +104,8 @@ def distill(teachers: Mapping[str, Path], config: DistillConfig, out: Path,
     ckpt = {k: v for k, v in first.items() if k not in ('format', 'code_version')}
     ckpt.update(model=student.state_dict(),
                 optimizer=torch.optim.Adam(student.parameters()).state_dict(), env=env,
-                global_step=0, update=0, eval={}, best_eval=None, seed=config.seed,
+                global_step=0, update=0, eval={}, best_eval=None, seed=seed,
                 distilled_from={name: str(path) for name, path in teachers.items()},
-                distill_config=to_plain(config), distill_scalars=scalars)
+                distill_config=to_plain(config) | {'gamma': gamma}, distill_scalars=scalars)
     save_checkpoint(Path(out), **ckpt)
     return scalars
-
-
-def _as_pretrain(config: DistillConfig) -> PretrainConfig:
-    """The cloning and collection settings as `teacher.PretrainConfig` (its teacher field is
-    not used: the labels come from the teacher policies)."""
-    return PretrainConfig(episodes=config.episodes, action_noise=config.action_noise,
-                          epochs=config.epochs, minibatch=config.minibatch,
-                          learning_rate=config.learning_rate, logstd=config.logstd)

@@ -169,7 +169,8 @@ BENCH_PARTS = ('sim', 'env', 'planners', 'padai', 'gate', 'ros', 'faults', 'trai
 
 
 def cmd_distill(args: argparse.Namespace) -> int:
-    from padai.learning.distill import distill, DistillConfig
+    from padai.learning.distill import distill
+    from padai.learning.teacher import PretrainConfig
     from padai.shipped import shipped_policy
 
     teachers = {}
@@ -183,8 +184,8 @@ def cmd_distill(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    distill(teachers, DistillConfig(**given(args, 'episodes', 'epochs', 'seed', 'action_noise')),
-            args.out, init=args.init)
+    config = PretrainConfig(**given(args, 'episodes', 'epochs', 'action_noise', 'learning_rate'))
+    distill(teachers, config, args.out, seed=args.seed, init=args.init)
     print(f'wrote {args.out}')
     return 0
 
@@ -364,15 +365,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help='a scenario and its teacher, repeated (default: the three shipped '
                    "scenarios with their shipped policies; a bare name: that scenario's)")
     p.add_argument('--out', type=Path, required=True, help='the student checkpoint to write')
-    config = 'padai.learning.distill:DistillConfig'
+    config = 'padai.learning.teacher:PretrainConfig'  # the cloning settings, as a kick-start's
     field_option(p, '--episodes', type=int, owner=f'{config}.episodes',
                  help='demonstration episodes per scenario')
     field_option(p, '--epochs', type=int, owner=f'{config}.epochs',
                  help='passes over the demonstrations')
     field_option(p, '--action-noise', type=float, owner=f'{config}.action_noise',
                  help='std of the noise on the executed teacher action')
-    field_option(p, '--seed', type=int, owner=f'{config}.seed',
-                 help='seeds the demonstrations and the cloning')
+    field_option(p, '--lr', dest='learning_rate', type=float,
+                 owner=f'{config}.learning_rate', help='Adam learning rate of the cloning')
+    p.add_argument('--seed', type=int, default=1,
+                   help='seeds the demonstrations (scenario k: seed + k) and the cloning '
+                   '(default: 1)')
     p.add_argument('--init', type=Path, default=None,
                    help='start the student from this checkpoint (default: the first teacher)')
     p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
