@@ -24,23 +24,18 @@ import struct
 import numpy as np
 
 from padai.decision.trajectory import Trajectory
-from padai_ros.convert import _yaw_zw
+from padai_ros.convert import _yaw_zw, sec_nanosec
 
 CDR_LE = b'\x00\x01\x00\x00'  # encapsulation: plain CDR, little endian, no options
 _POINT = struct.Struct('<iI13d')
 _POINT_PADDED = struct.Struct('<iI4x13d')
 
 
-def _ns(t_s: float) -> tuple[int, int]:
-    ns = int(round(t_s * 1e9))
-    return ns // 1_000_000_000, ns % 1_000_000_000
-
-
 def trajectory_cdr(traj: Trajectory, t_s: float, frame_id: str = 'map') -> bytes:
     """The serialised `padai_msgs/Trajectory` that `convert.trajectory_msg(traj, t_s,
     frame_id)` would be: stamped `t_s`, points timed from there."""
     name = frame_id.encode() + b'\x00'
-    head = struct.pack('<iII', *_ns(t_s), len(name)) + name
+    head = struct.pack('<iII', *sec_nanosec(t_s), len(name)) + name
     head += b'\x00' * (-len(head) % 4) + struct.pack('<I', len(traj))
     parts = [CDR_LE, head]
     offset = len(head)  # from the start of the body
@@ -50,7 +45,7 @@ def trajectory_cdr(traj: Trajectory, t_s: float, frame_id: str = 'map') -> bytes
                                       traj.a_mps2.tolist()):
         z, w = _yaw_zw(yaw)
         point = _POINT_PADDED if (offset + 8) % 8 else _POINT
-        parts.append(point.pack(*_ns(tau_k), x, y, 0.0, 0.0, 0.0, z, w, v, 0.0, a, 0.0, 0.0,
-                                0.0))
+        parts.append(point.pack(*sec_nanosec(tau_k), x, y, 0.0, 0.0, 0.0, z, w, v, 0.0, a, 0.0,
+                                0.0, 0.0))
         offset += point.size
     return b''.join(parts)

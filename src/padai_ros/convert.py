@@ -47,10 +47,15 @@ class BadMessage(ValueError):
 
 # -- time and heading ------------------------------------------------------------------------
 
+def sec_nanosec(t_s: float) -> tuple[int, int]:
+    """A time [s] rounded to integer nanoseconds, as a ROS time's (sec, nanosec)."""
+    return divmod(int(round(t_s * 1e9)), 1_000_000_000)
+
+
 def stamp(t_s: float) -> Time:
     """Simulation time [s] as a ROS time (integer nanoseconds)."""
-    ns = int(round(t_s * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = sec_nanosec(t_s)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def nanoseconds(t: Time | Duration) -> int:
@@ -96,8 +101,8 @@ def pose(x: float, y: float, yaw: float) -> Pose:
     return p
 
 
-def _set_stamp(t: Time | Duration, ns: int) -> None:
-    t.sec, t.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+def _set_stamp(t: Time | Duration, t_s: float) -> None:
+    t.sec, t.nanosec = sec_nanosec(t_s)
 
 
 def _doubles(values) -> array.array:
@@ -355,7 +360,7 @@ def _points(tau: np.ndarray, x, y, yaw, v, a) -> list[pm.TrajectoryPoint]:
                                                 np.asarray(y).tolist(), np.asarray(yaw).tolist(),
                                                 np.asarray(v).tolist(), np.asarray(a).tolist()):
         pt = pm.TrajectoryPoint()
-        _set_stamp(pt.time_from_start, int(round(tau_k * 1e9)))
+        _set_stamp(pt.time_from_start, tau_k)
         _set_pose(pt.pose, x_k, y_k, yaw_k)
         pt.longitudinal_velocity_mps, pt.acceleration_mps2 = v_k, a_k
         pts.append(pt)
@@ -400,7 +405,7 @@ def path_msg(traj: Trajectory, t_s: float, frame_id: str = 'map') -> Path:
     for t, x, y, yaw in zip(traj.t_s.tolist(), traj.x_m.tolist(), traj.y_m.tolist(),
                             traj.yaw_rad.tolist()):
         ps = PoseStamped()
-        _set_stamp(ps.header.stamp, int(round(t * 1e9)))
+        _set_stamp(ps.header.stamp, t)
         ps.header.frame_id = frame_id
         _set_pose(ps.pose, x, y, yaw)
         m.poses.append(ps)

@@ -71,13 +71,13 @@ def distill(teachers: Mapping[str, Path], config: PretrainConfig, out: Path, see
     if not teachers:
         raise ValueError('teachers: expected at least one scenario and checkpoint')
     ckpts = {name: load_checkpoint(Path(path)) for name, path in teachers.items()}
-    first = next(iter(ckpts.values()))
+    (first_name, first_path), *others = teachers.items()
+    first = ckpts[first_name]
     for name, ckpt in ckpts.items():
         for key in ('obs_shapes', 'policy_config', 'action_dim'):
             if ckpt[key] != first[key]:
                 raise ConfigError(f"{teachers[name]}: {key}: differs from the first teacher's "
-                                  f'({next(iter(teachers.values()))}); one student needs one '
-                                  f'network shape')
+                                  f'({first_path}); one student needs one network shape')
     scalars, demos = {}, []
     for k, (name, path) in enumerate(teachers.items()):
         env_cfg = env_config_of(ckpts[name], path)
@@ -92,15 +92,14 @@ def distill(teachers: Mapping[str, Path], config: PretrainConfig, out: Path, see
         log(f'{name}: {len(got.actions)} decisions of {got.episodes} episodes, teacher success '
             f'{got.successes / got.episodes:.0%} under noise {config.action_noise} '
             f'({time.perf_counter() - t0:.0f} s)')
-    student, _ = policy_from_checkpoint(Path(init) if init else next(iter(teachers.values())))
+    student, _ = policy_from_checkpoint(Path(init or first_path))
     student.train()
     t0 = time.perf_counter()
     scalars |= behaviour_clone(student, _concat(demos), config, seed)
     log(f'cloned {len(demos)} scenarios into one student in {time.perf_counter() - t0:.0f} s: '
         f'actor MSE {scalars["pretrain/actor_mse"]:.4f}')
-    env = to_plain(replace(env_config_of(first, 'first teacher'),
-                           also_scenarios=tuple(list(teachers)[1:])))
-    env['scenario'] = next(iter(teachers))
+    env = to_plain(replace(env_config_of(first, first_path), scenario=first_name,
+                           also_scenarios=tuple(name for name, _ in others)))
     ckpt = {k: v for k, v in first.items() if k not in ('format', 'code_version')}
     ckpt.update(model=student.state_dict(),
                 optimizer=torch.optim.Adam(student.parameters()).state_dict(), env=env,
