@@ -283,3 +283,37 @@ def test_sensor_ranges_give_one_simulator_each_drawn_at_reset():
     assert len(plain.sims) == 1 and plain.sim.perception.range_m == 80.0
     with pytest.raises(ValueError, match='sensor_ranges_m'):
         EnvConfig(sensor_ranges_m=(0.0,))
+
+
+def test_several_scenarios_are_drawn_at_reset_with_their_own_settings():
+    """`also_scenarios`: one of the scenarios drawn at each reset (the same for the same seed),
+    each with its own modes, end conditions and reward scale, and the sensor ranges for every
+    one; a one-scenario environment draws as it did before (its seeds and modes unchanged)."""
+    cfg = EnvConfig(scenario='overtake', also_scenarios=('t_intersection', 'crossroad'),
+                    sensor_ranges_m=(45.0, 80.0))
+    env = PadaiEnv(cfg)
+    assert [w.scenario.name for w in env.worlds] == ['overtake', 't_intersection', 'crossroad']
+    assert all(len(w.sims) == 2 for w in env.worlds)
+    drawn = []
+    for k in range(24):
+        obs, info = env.reset(seed=k)
+        assert info['scenario'] == env.scenario.name == env.sim.scenario.name
+        assert info['mode'] in env.scenario.modes
+        assert env.end_conditions is env.world.end_conditions
+        assert set(obs) == set(env.observation_space.spaces)
+        drawn.append((info['scenario'], info['mode'], env.sim.perception.range_m))
+    assert {d[0] for d in drawn} == {'overtake', 't_intersection', 'crossroad'}
+    assert {d[2] for d in drawn} == {45.0, 80.0}
+    again = PadaiEnv(cfg)
+    assert [(i['scenario'], i['mode']) for i in (again.reset(seed=k)[1] for k in range(24))] == \
+        [d[:2] for d in drawn]
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info['sim_steps'] >= 1
+    # One scenario: the draws of the code before several scenarios existed (measured there).
+    one = PadaiEnv(EnvConfig(scenario='crossroad', sensor_ranges_m=(45.0, 80.0)))
+    assert [(i['mode'], i['sim_seed'] % 1000, one.sim.perception.range_m)
+            for i in (one.reset(seed=k)[1] for k in range(6))] == [
+        ('right', 614, 80.0), ('right', 991, 80.0), ('left', 647, 45.0), ('none', 731, 45.0),
+        ('both', 974, 80.0), ('both', 675, 45.0)]
+    with pytest.raises(ValueError, match='modes'):
+        PadaiEnv(EnvConfig(scenario='overtake', also_scenarios=('crossroad',), modes=('none',)))

@@ -126,3 +126,19 @@ def test_recent_episodes_cover_about_the_last_hundred():
     recent.add({'charts/reward': 0.1})  # an update in which no episode ended
     # The last two updates (120 episodes) cover the window; the first has dropped out.
     assert recent.text() == '180 episodes, success 75%, collision 25%, return 1.00'
+
+
+def test_several_scenarios_train_one_policy_on_all(tmp_path):
+    """`--scenario A B`: the run's settings and checkpoint name both (`also_scenarios`), so the
+    environment drew from both and the planner takes the policy in either without a warning."""
+    import json
+
+    out = tmp_path / 'run'
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert train_cli('--scenario', 't_intersection', 'crossroad', *TINY_RUN, '--width', '16',
+                         '--t-exec', '2.0', '--out', str(out)) == 0
+    env = json.loads((out / 'config.json').read_text())['env']
+    assert (env['scenario'], env['also_scenarios']) == ('t_intersection', ['crossroad'])
+    assert load_checkpoint(out / 'last.pt')['env']['also_scenarios'] == ['crossroad']
+    assert 'train t_intersection+crossroad' in err.getvalue()

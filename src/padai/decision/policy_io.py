@@ -77,8 +77,10 @@ class EnvConfig:
     """Sensor ranges drawn from (uniformly) at reset, one simulator each: training across
     sensors (docs/variants.md); empty: the scenario's own range only."""
     also_scenarios: tuple[str, ...] = ()
-    """Further scenarios the policy was made for besides `scenario` (a student distilled from
-    several scenarios' policies, `padai distill`); the planner does not warn in them."""
+    """Further scenarios the policy is made for besides `scenario`: the learning environment
+    draws one of all of them at each reset (one policy trained on several scenarios), and the
+    planner does not warn in them (a student distilled from several scenarios' policies,
+    `padai distill`)."""
 
     def __post_init__(self):
         if not 0.0 <= self.curriculum_start_bias <= 1.0:

@@ -38,7 +38,7 @@ from padai.perception.vectors import PolylineType
 from padai.prediction.predictor import ConstantVelocityPredictor, Predictor
 from padai.sim.simulator import Simulator, StepResult
 from padai.types import Observation, Outcome
-from padai.world.scenario import load_scenario
+from padai.world.scenario import load_scenario, Scenario
 
 
 def _space(shape: tuple[int, ...], dtype: type) -> spaces.Box:
@@ -77,28 +77,48 @@ def execute(sim: Simulator, obs: Observation, primitive: Primitive, t_exec_s: fl
                      runner.verdict, runner.reason)
 
 
+@dataclass(frozen=True)
+class _World:
+    """One scenario of an environment: its simulators (one per sensor range), modes and the
+    settings its actions and rewards are scaled by."""
+
+    scenario: Scenario
+    modes: tuple[str, ...]
+    sims: tuple[Simulator, ...]
+    speed_limit_mps: float
+    end_conditions: EndConditions
+
+
+def _world(name: str, config: EnvConfig) -> _World:
+    scenario = load_scenario(name)
+    modes = config.modes or scenario.mode_names
+    unknown = [m for m in modes if m not in scenario.modes]
+    if unknown:
+        raise ValueError(f'modes: unknown in {scenario.name}: {", ".join(unknown)}')
+    # One simulator per sensor range (the first: the scenario's own where none is given).
+    sims = tuple(Simulator(scenario if r == scenario.sensor.range_m else
+                           replace(scenario, sensor=replace(scenario.sensor, range_m=r)),
+                           config.perception)
+                 for r in config.sensor_ranges_m or (scenario.sensor.range_m,))
+    limit = route_speed_limit_mps(sims[0].road)
+    return _World(scenario, tuple(modes), sims, limit, EndConditions.of(scenario, limit))
+
+
 class PadaiEnv(gym.Env):
-    """One scenario as a gymnasium environment (see the module docstring)."""
+    """One scenario as a gymnasium environment (see the module docstring), or several: with
+    `EnvConfig.also_scenarios`, each reset draws one of them (uniformly, then its mode and
+    sensor range), so that one policy trains on all; `scenario`, `sim`, `modes` and
+    `end_conditions` are then the drawn one's."""
 
     metadata = {'render_modes': []}
 
     def __init__(self, config: EnvConfig = EnvConfig(), predictor: Predictor | None = None):
         self.config = config
-        self.scenario = load_scenario(config.scenario)
-        self.modes = config.modes or self.scenario.mode_names
-        unknown = [m for m in self.modes if m not in self.scenario.modes]
-        if unknown:
-            raise ValueError(f'modes: unknown in {self.scenario.name}: {", ".join(unknown)}')
-        # One simulator per sensor range (the first: the scenario's own where none is given);
-        # reset draws one when there are several.
-        self.sims = [Simulator(self.scenario if r == self.scenario.sensor.range_m else
-                               replace(self.scenario,
-                                       sensor=replace(self.scenario.sensor, range_m=r)),
-                               config.perception)
-                     for r in config.sensor_ranges_m or (self.scenario.sensor.range_m,)]
-        self.sim = self.sims[0]
-        self.speed_limit_mps = route_speed_limit_mps(self.sim.road)
-        self.end_conditions = EndConditions.of(self.scenario, self.speed_limit_mps)
+        if config.modes and config.also_scenarios:
+            raise ValueError('modes: name the modes of one scenario; not with also_scenarios')
+        self.worlds = tuple(_world(name, config)
+                            for name in (config.scenario, *config.also_scenarios))
+        self._enter(self.worlds[0], 0)
         self.mechanism = (SafetyMechanism(predictor or ConstantVelocityPredictor(),
                                           config.safety) if config.use_safety else None)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
@@ -107,6 +127,12 @@ class PadaiEnv(gym.Env):
              for name, (shape, dtype) in observation_shapes(config.observation).items()})
         self.episode_count = 0  # episodes started, for the curriculum
         self._obs: Observation | None = None
+
+    def _enter(self, world: _World, sim_index: int) -> None:
+        self.world = world
+        self.scenario, self.modes, self.sims = world.scenario, world.modes, world.sims
+        self.sim = world.sims[sim_index]
+        self.speed_limit_mps, self.end_conditions = world.speed_limit_mps, world.end_conditions
 
     @property
     def last_observation(self) -> Observation:
@@ -129,17 +155,25 @@ class PadaiEnv(gym.Env):
         episode, e.g. one of `padai eval`), 'arrival_bias' (override the curriculum)."""
         super().reset(seed=seed)
         options = options or {}
-        # Always the same two draws, so the stream does not depend on the options.
+        # Always the same draws, so the stream does not depend on the options; a scenario is
+        # drawn only where there are several, a sensor range likewise, so that the stream of
+        # a one-scenario, one-sensor run is the same as it was before either existed.
         sim_seed = int(self.np_random.integers(2 ** 31 - 1))
-        mode = self.modes[int(self.np_random.integers(len(self.modes)))]
+        world = self.worlds[0]
+        if len(self.worlds) > 1:
+            world = self.worlds[int(self.np_random.integers(len(self.worlds)))]
+        mode = world.modes[int(self.np_random.integers(len(world.modes)))]
         mode = options.get('mode', mode)
         sim_seed = int(options.get('sim_seed', sim_seed))
         bias = float(options.get('arrival_bias', self.curriculum_bias()))
-        if len(self.sims) > 1:  # a third draw only then: the stream of other runs is the same
-            self.sim = self.sims[int(self.np_random.integers(len(self.sims)))]
+        sim_index = 0
+        if len(world.sims) > 1:
+            sim_index = int(self.np_random.integers(len(world.sims)))
+        self._enter(world, sim_index)
         self.episode_count += 1
         self._obs = self.sim.reset(mode, sim_seed, arrival_bias=bias)
-        return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias}
+        return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias,
+                                 'scenario': world.scenario.name}
 
     def step(self, action: np.ndarray
              ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:

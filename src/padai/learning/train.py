@@ -1,4 +1,5 @@
-"""`padai train`: PPO on one scenario's PadaiEnv, with the paper's ablation switches.
+"""`padai train`: PPO on one scenario's PadaiEnv (or on several at once), with the paper's
+ablation switches.
 
     padai train --scenario overtake --total-steps 200000 --out runs/overtake [--num-envs 4]
         [--seed 1] [--resume runs/overtake/last.pt | --overwrite] [--no-visible-region]
@@ -30,7 +31,7 @@ T_EXEC_CHOICES_S = (0.1, 0.5, 1.0, 2.0)  # the paper's T_exec ablation (Sec. IV-
 LOG_EVERY_S = 10.0  # off a terminal, the least time between two progress lines [s]
 
 DESCRIPTION = """\
-Train the Pad-AI policy with PPO on one scenario.
+Train the Pad-AI policy with PPO on one scenario (or on several: --scenario A B C).
 
 While it runs, on a terminal, a progress bar on stderr: environment steps, steps/s,
 elapsed and remaining time, episodes finished, and the success rate, collision rate
@@ -79,7 +80,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `padai train`, and its help text (DESCRIPTION)."""
     p.description = DESCRIPTION
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.add_argument('--scenario', required=True, help='shipped name or path to a YAML file')
+    p.add_argument('--scenario', required=True, nargs='+', metavar='SCENARIO',
+                   help='shipped name or path to a YAML file; several: one drawn at each '
+                   'reset, one policy trained on all (EnvConfig.also_scenarios)')
     p.add_argument('--total-steps', type=int, required=True, help='environment steps (decisions)')
     p.add_argument('--out', type=Path, required=True, help='output folder, e.g. runs/NAME')
     p.add_argument('--resume', type=Path, default=None, metavar='CHECKPOINT',
@@ -171,7 +174,9 @@ def env_config(args: argparse.Namespace):
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
     if args.sensor_ranges_m is not None:
         modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)
-    return replace(base, scenario=args.scenario, observation=obs, reward=reward, **modes,
+    first, *also = args.scenario
+    return replace(base, scenario=first, also_scenarios=tuple(also), observation=obs,
+                   reward=reward, **modes,
                    **given(args, 't_exec_s', 'use_safety', 'curriculum_start_bias',
                            'curriculum_episodes'))
 
@@ -314,7 +319,7 @@ def run(args: argparse.Namespace) -> int:
         # any behaviour cloning.
         nonlocal bar
         if bar is None:
-            bar = Progress(cfg.total_steps, f'train {args.scenario}', 'step',
+            bar = Progress(cfg.total_steps, f'train {"+".join(args.scenario)}', 'step',
                            log_every_s=args.log_every_s, initial=start_step)
         return bar
 
