@@ -37,3 +37,19 @@ def test_a_shipped_kind_of_plan_decodes_to_itself():
                                                            pm.Trajectory))
     for name in ('x_m', 'y_m', 'yaw_rad', 'v_mps', 'a_mps2'):
         np.testing.assert_array_equal(getattr(back, name), getattr(traj, name))
+
+
+def test_the_cost_script_times_every_piece():
+    """scripts/ros_costs.py (docs/ros.md's per-piece figures) runs and reports each piece."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / 'scripts/ros_costs.py'
+    result = subprocess.run([sys.executable, str(script), '--points', '10', '--repeat', '3'],
+                            capture_output=True, text=True, timeout=120, env=dict(os.environ))
+    assert result.returncode == 0, result.stderr
+    for piece in ('trajectory_msg', 'trajectory_cdr', 'deserialize_message', 'per callback',
+                  'before gc.freeze()', 'after gc.freeze()'):
+        assert piece in result.stdout, (piece, result.stdout)
