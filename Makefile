@@ -8,7 +8,7 @@ IN_ENV := source scripts/env.sh &&
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k msgs -x'.
 PYTEST_ARGS ?=
 
-.PHONY: setup lint test test-fast demo bench baselines baselines-v1 engines variants all-scenarios gate ablations clean distclean
+.PHONY: setup lint test test-fast demo bench baselines baselines-v1 engines variants all-scenarios gate ablations train-30min clean distclean
 
 # EXTRAS=rllib also installs the optional Ray RLlib engine (requirements-rllib.lock); CI does.
 EXTRAS ?=
@@ -156,6 +156,26 @@ ABLATION_BUDGET ?= 8192
 ABLATION_JOBS ?= 2
 ablations: setup
 	$(IN_ENV) padai ablate --budget $(ABLATION_BUDGET) --jobs $(ABLATION_JOBS)
+
+# Issue 13's 30-minute target (docs/training_speed.md): the T-intersection trained from scratch
+# for TRAIN30_STEPS steps (about 30 min of wall time with the machine to itself, 2 cores),
+# then its last checkpoint on validation seeds 2000-2099 and on the test seeds 1000-1099;
+# the evaluations, the curve and the run's settings into results/train_30min/.
+TRAIN30_STEPS ?= 110000
+TRAIN30_DIR ?= results/train_30min
+train-30min: setup
+	$(IN_ENV) mkdir -p $(TRAIN30_DIR) && t0=$$(date +%s) && \
+	  padai train --scenario t_intersection --total-steps $(TRAIN30_STEPS) --out runs/t_30min \
+	    --overwrite --num-envs 2 --seed 51 --update-epochs 4 --eval-every 10000 \
+	    --eval-episodes 20 --curriculum-start-bias 0.5 --curriculum-episodes 300 \
+	    --no-tensorboard --threads 2 --time-cost 0.1 --log-every 60 && \
+	echo "$$(( $$(date +%s) - t0 )) s of wall time" > $(TRAIN30_DIR)/wall_time.txt && \
+	cp runs/t_30min/training_curve.png runs/t_30min/config.json runs/t_30min/scalars.csv \
+	  $(TRAIN30_DIR)/ && \
+	for seed in 2000 1000; do \
+	  padai eval --scenario t_intersection --planner padai --checkpoint runs/t_30min/last.pt \
+	    --episodes 100 --seed $$seed --workers 2 --json $(TRAIN30_DIR)/seeds_$$seed.json || exit 1; \
+	done
 
 # Benchmark v1 (src/padai/world/scenarios/v1/: hidden agents timed at reset), kept so that its
 # recorded results (results/v1/) reproduce: `padai reproduce results/v1/baselines/*.json`.

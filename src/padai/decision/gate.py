@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.decision.safety import proper_response, SafetyConfig, SafetyMechanism, SafetyVerdict
+from padai.decision.safety import (ConflictZone, proper_response, SafetyConfig, SafetyMechanism,
+                                   SafetyVerdict)
 from padai.decision.trajectory import check_trajectory, step_reach_m, Trajectory
 from padai.prediction.predictor import Prediction, Predictor
 from padai.types import Observation
@@ -103,6 +104,7 @@ class SafetyGate:
         self.replacement_decel = 0.0  # its deceleration [m/s^2]
         self.replaced_since_s: float | None = None
         self.refused: Trajectory | None = None  # the newest plan refused (never followed later)
+        self._zones: tuple[Observation | None, tuple[ConflictZone, ...]] = (None, ())
 
     def reset(self, scenario: Scenario) -> None:
         """Forget the previous episode."""
@@ -159,7 +161,7 @@ class SafetyGate:
         """Why the unsafe `plan` is kept rather than braking at `decel_mps2` (the module
         docstring), or None."""
         ego, cfg = self.scenario.ego, self.mechanism.config
-        zones = self.mechanism.conflict_zones(obs, ego.length_m, ego.width_m)
+        zones = self._conflict_zones(obs)
         preds = self.mechanism.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
                                                  observation=obs)
         brake, keep = (first_contact_s(traj, preds, obs.t_s, self.contact_horizon_s, cfg.dt_s,
@@ -170,6 +172,16 @@ class SafetyGate:
             return (f'braking cannot restore it and would touch an agent at +{brake:.1f} s, '
                     f'the plan does not')
         return None
+
+    def _conflict_zones(self, obs: Observation) -> tuple[ConflictZone, ...]:
+        """`SafetyMechanism.conflict_zones` at `obs`, computed once per observation (an
+        emergency step asks for them twice: the last resort, then the replacement)."""
+        seen, zones = self._zones
+        if seen is not obs:
+            ego = self.scenario.ego
+            zones = self.mechanism.conflict_zones(obs, ego.length_m, ego.width_m)
+            self._zones = (obs, zones)
+        return zones
 
     def problem(self, plan: Trajectory, obs: Observation) -> str | None:
         """Why the ego could not follow `plan` from now (the simulator's check), or None."""
@@ -185,7 +197,7 @@ class SafetyGate:
         allows), the same motion in lane at the ego's lateral offset, which is what the
         simulator itself does with a plan it refuses."""
         ego = self.scenario.ego
-        zones = self.mechanism.conflict_zones(obs, ego.length_m, ego.width_m)
+        zones = self._conflict_zones(obs)
         response = proper_response(obs, decel_mps2, zones=zones, limits=ego.limits)
         if self.problem(response, obs) is None:
             return response

@@ -39,6 +39,13 @@ from padai.types import Outcome
 from padai.world.scenario import load_scenario, Scenario
 
 
+def on_cores(cores: set[int] | None):
+    """A `subprocess` preexec_fn that pins the child to `cores` (None: no pinning)."""
+    if not cores:
+        return None
+    return lambda: os.sched_setaffinity(0, cores)
+
+
 def crossroad_four_agents() -> Scenario:
     """The crossroad with a `four` mode: the `both` pair and a second pair 3-5 s later.
 
@@ -224,8 +231,7 @@ def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
                '--planner', 'padai', '--realtime', '--episodes', str(episodes), '--seed',
                '1000', '--json', out]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=60 + 30 * episodes,
-                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
-                              else None)
+                              preexec_fn=on_cores(cores))
         if done.returncode != 0:
             print(f'ROS real-time bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
             return
@@ -242,8 +248,7 @@ def bench_ros_realtime(ticks: int, cores: set[int] | None) -> None:
         cmd = [*cmd[:cmd.index('--realtime')], *cmd[cmd.index('--realtime') + 1:]]
         cmd[cmd.index('--episodes') + 1] = '1'
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
-                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
-                              else None)
+                              preexec_fn=on_cores(cores))
         if done.returncode != 0:
             print(f'ROS lockstep bench failed ({done.returncode}):\n{done.stderr[-2000:]}')
             return
@@ -292,8 +297,7 @@ def train_sps(steps: int, extra: list[str], cores: set[int] | None) -> tuple[flo
                '--eval-episodes', '1', '--no-tensorboard', *extra]
         t0 = time.perf_counter()
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=120 + steps,
-                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores
-                              else None)
+                              preexec_fn=on_cores(cores))
         wall_s = time.perf_counter() - t0
         if done.returncode != 0:
             raise RuntimeError(f'{" ".join(extra)}: padai train failed ({done.returncode}):\n'
