@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from padai.decision.polynomial import evaluate, quintic
-from padai.decision.primitives import EndConditions, frenet_state, FrenetState, generate, quartic
+from padai.decision.primitives import (_step_difference, _time_derivative, EndConditions,
+                                       frenet_state, FrenetState, generate, quartic)
 from padai.sim.simulator import Simulator
 from padai.world.road import Polyline
 from padai.world.scenario import load_scenario, VehicleLimits
@@ -130,3 +131,15 @@ def test_polynomial_evaluation_is_numpys_bit_for_bit():
         for derivative in range(3):
             want = np.polynomial.Polynomial(coeffs).deriv(derivative)(t)
             assert np.array_equal(evaluate(coeffs, t, derivative), want)
+@pytest.mark.parametrize('horizon_s, dt_s', [(3.0, 0.1), (2.0, 0.1), (3.0, 0.05), (1.0, 0.2)])
+def test_hand_written_gradients_are_numpys_to_the_bit(horizon_s, dt_s):
+    """`_time_derivative` and `_step_difference` give np.gradient's very numbers (generate
+    uses them in its place for speed)."""
+    rng = np.random.default_rng(int(horizon_s * 100 + dt_s * 1000))
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    for _ in range(50):
+        f = rng.normal(0.0, 10.0, len(tau))
+        xy = rng.normal(0.0, 100.0, (len(tau), 2))
+        assert np.array_equal(_time_derivative(f, horizon_s, dt_s), np.gradient(f, tau))
+        assert np.array_equal(_step_difference(f), np.gradient(f))
+        assert np.array_equal(_step_difference(xy), np.gradient(xy, axis=0))

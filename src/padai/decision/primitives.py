@@ -14,6 +14,7 @@ a normalised action in [-1, 1]^2 onto it, so the learned policy and any sampler 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,6 +95,43 @@ class Primitive:
         return Trajectory(self.t_s, self.x_m, self.y_m, self.yaw_rad, self.v_mps, self.a_mps2)
 
 
+@functools.lru_cache(maxsize=8)
+def _gradient_weights(horizon_s: float, dt_s: float) -> tuple:
+    """`np.gradient(f, tau)`'s weights on the primitive's sample times tau (their spacing is
+    not exactly uniform in floating point, so numpy takes its non-uniform formula): the
+    interior weights a, b, c [N-2] and the two end spacings."""
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    dx = np.diff(tau)
+    if (dx == dx[0]).all():  # numpy's uniform case, written as its weights would not be
+        raise ValueError(f'primitive times of {horizon_s} s at {dt_s} s are evenly spaced')
+    dx1, dx2 = dx[:-1], dx[1:]
+    return (-dx2 / (dx1 * (dx1 + dx2)), (dx2 - dx1) / (dx1 * dx2), dx1 / (dx2 * (dx1 + dx2)),
+            float(dx[0]), float(dx[-1]))
+
+
+def _time_derivative(f: np.ndarray, horizon_s: float, dt_s: float) -> np.ndarray:
+    """`np.gradient(f, tau)` on the primitive's sample times, the same numbers (the same
+    operations in the same order) without its per-call overhead."""
+    try:
+        a, b, c, dx0, dxn = _gradient_weights(horizon_s, dt_s)
+    except ValueError:
+        return np.gradient(f, np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s))
+    out = np.empty_like(f)
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    out[0] = (f[1] - f[0]) / dx0
+    out[-1] = (f[-1] - f[-2]) / dxn
+    return out
+
+
+def _step_difference(f: np.ndarray) -> np.ndarray:
+    """`np.gradient(f, axis=0)` (unit spacing), the same numbers without its overhead."""
+    out = np.empty_like(f)
+    out[1:-1] = (f[2:] - f[:-2]) / 2.0
+    out[0] = (f[1] - f[0]) / 1.0
+    out[-1] = (f[-1] - f[-2]) / 1.0
+    return out
+
+
 def generate(state: FrenetState, v_target_mps: float, d_target_m: float, path: Polyline,
              t0_s: float, limits: VehicleLimits, config: SmpConfig = SmpConfig()) -> Primitive:
     """The primitive from `state` at time t0_s to the end conditions (v_xe, d_ye)."""
@@ -114,10 +152,10 @@ def generate(state: FrenetState, v_target_mps: float, d_target_m: float, path: P
     if not moving.all():
         idx = np.maximum.accumulate(np.where(moving, np.arange(len(v)), 0))
         yaw = yaw[idx]
-    a = np.gradient(v, tau)
+    a = _time_derivative(v, T, config.dt_s)
     yaw_u = np.unwrap(yaw)
-    ds = np.maximum(np.hypot(*np.gradient(xy, axis=0).T), 1e-9)
-    curvature = np.gradient(yaw_u) / ds
+    ds = np.maximum(np.hypot(*_step_difference(xy).T), 1e-9)
+    curvature = _step_difference(yaw_u) / ds
     prim = Primitive(v_target_mps, d_target_m, t0_s + tau, s, s_dot, d, d_dot, xy[:, 0],
                      xy[:, 1], yaw, v, a, curvature, None)
     return dataclasses.replace(prim, infeasible=check_feasible(prim, limits, config))
