@@ -110,25 +110,47 @@ VALIDATION = {
     ]),
 }
 
+# Variants to train on (variants/training/), never used for validation or tests: domain
+# randomisation around the base file, on the near side of the validation variants (buildings
+# 1 m closer) and the test variants (1.5 m closer), so that those stay unseen.
+TRAINING = {
+    't_intersection_closer_05': ('t_intersection', 'buildings 0.5 m closer to both roads and '
+                                 'side cars at 9-16 m/s (8-15), for training', [
+        ('[[-60.0, -60.0], [-5.5, -60.0], [-5.5, -5.5], [-60.0, -5.5]]',
+         '[[-60.0, -60.0], [-5.0, -60.0], [-5.0, -5.0], [-60.0, -5.0]]'),
+        ('[[5.5, -60.0], [60.0, -60.0], [60.0, -5.5], [5.5, -5.5]]',
+         '[[5.0, -60.0], [60.0, -60.0], [60.0, -5.0], [5.0, -5.0]]'),
+        ('        desired_speed_mps: [8.0, 15.0]\n', '        desired_speed_mps: [9.0, 16.0]\n'),
+    ]),
+    't_intersection_faster_side': ('t_intersection', 'side cars at 10-16 m/s (8-15), for '
+                                   'training', [
+        ('        desired_speed_mps: [8.0, 15.0]\n', '        desired_speed_mps: [10.0, 16.0]\n'),
+    ]),
+}
+
+FOLDERS = {**dict.fromkeys(VARIANTS, ''), **dict.fromkeys(VALIDATION, 'validation'),
+           **dict.fromkeys(TRAINING, 'training')}
+
 
 def variant_text(name: str) -> str:
-    base, what, changes = {**VARIANTS, **VALIDATION}[name]
+    base, what, changes = {**VARIANTS, **VALIDATION, **TRAINING}[name]
     text = (SCENARIOS / f'{base}.yaml').read_text()
     for old, new in changes:
         if old not in text:
             raise SystemExit(f'{name}: {old!r} is not in {base}.yaml')
         text = text.replace(old, new)
-    head = (f'# Variant of {base}.yaml (scripts/make_variants.py writes it; training never sees '
-            f'it): {what}.\n')
+    use = ('a training variant: validation and tests never use it' if name in TRAINING else
+           'training never sees it')
+    head = f'# Variant of {base}.yaml (scripts/make_variants.py writes it; {use}): {what}.\n'
     return head + text.replace(f'name: {base}\n', f'name: {name}\n', 1)
 
 
 def main() -> None:
     out = SCENARIOS / 'variants'
     out.mkdir(exist_ok=True)
-    (out / 'validation').mkdir(exist_ok=True)
-    for name in [*VARIANTS, *VALIDATION]:
-        path = out / ('validation' if name in VALIDATION else '') / f'{name}.yaml'
+    for name, folder in FOLDERS.items():
+        (out / folder).mkdir(exist_ok=True)
+        path = out / folder / f'{name}.yaml'
         path.write_text(variant_text(name))
         print(f'wrote {path}')
 

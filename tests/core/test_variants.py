@@ -21,10 +21,16 @@ def test_every_variant_file_is_what_the_script_writes():
     for name in files:
         text = (make_variants.SCENARIOS / 'variants' / f'{name}.yaml').read_text()
         assert text == make_variants.variant_text(name), f'{name}: run scripts/make_variants.py'
-    for name in make_variants.VALIDATION:
-        text = (make_variants.SCENARIOS / 'variants/validation' / f'{name}.yaml').read_text()
-        assert text == make_variants.variant_text(name), f'{name}: run scripts/make_variants.py'
-        assert load_scenario(f'variants/validation/{name}').name == name
+    for folder, names in (('validation', make_variants.VALIDATION),
+                          ('training', make_variants.TRAINING)):
+        files = sorted(p.stem for p in (make_variants.SCENARIOS / 'variants' / folder).glob(
+            '*.yaml'))
+        assert files == sorted(names), folder
+        for name in names:
+            text = (make_variants.SCENARIOS / 'variants' / folder / f'{name}.yaml').read_text()
+            assert text == make_variants.variant_text(name), \
+                f'{name}: run scripts/make_variants.py'
+            assert load_scenario(f'variants/{folder}/{name}').name == name
 
 
 @pytest.mark.parametrize('name', sorted(make_variants.VARIANTS))
