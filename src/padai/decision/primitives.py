@@ -96,14 +96,15 @@ class Primitive:
 
 
 @functools.lru_cache(maxsize=8)
-def _gradient_weights(horizon_s: float, dt_s: float) -> tuple:
-    """`np.gradient(f, tau)`'s weights on the primitive's sample times tau (their spacing is
-    not exactly uniform in floating point, so numpy takes its non-uniform formula): the
-    interior weights a, b, c [N-2] and the two end spacings."""
+def _gradient_weights(horizon_s: float, dt_s: float) -> tuple | None:
+    """`np.gradient(f, tau)`'s weights on the primitive's sample times tau: the interior
+    weights a, b, c [N-2] and the two end spacings of numpy's non-uniform formula, which it
+    takes since those times are not exactly evenly spaced in floating point; None where they
+    are (numpy's uniform formula then)."""
     tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
     dx = np.diff(tau)
-    if (dx == dx[0]).all():  # numpy's uniform case, written as its weights would not be
-        raise ValueError(f'primitive times of {horizon_s} s at {dt_s} s are evenly spaced')
+    if (dx == dx[0]).all():
+        return None
     dx1, dx2 = dx[:-1], dx[1:]
     return (-dx2 / (dx1 * (dx1 + dx2)), (dx2 - dx1) / (dx1 * dx2), dx1 / (dx2 * (dx1 + dx2)),
             float(dx[0]), float(dx[-1]))
@@ -112,10 +113,10 @@ def _gradient_weights(horizon_s: float, dt_s: float) -> tuple:
 def _time_derivative(f: np.ndarray, horizon_s: float, dt_s: float) -> np.ndarray:
     """`np.gradient(f, tau)` on the primitive's sample times, the same numbers (the same
     operations in the same order) without its per-call overhead."""
-    try:
-        a, b, c, dx0, dxn = _gradient_weights(horizon_s, dt_s)
-    except ValueError:
+    weights = _gradient_weights(horizon_s, dt_s)
+    if weights is None:
         return np.gradient(f, np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s))
+    a, b, c, dx0, dxn = weights
     out = np.empty_like(f)
     out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
     out[0] = (f[1] - f[0]) / dx0

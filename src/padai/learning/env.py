@@ -118,7 +118,7 @@ class PadaiEnv(gym.Env):
             raise ValueError('modes: name the modes of one scenario; not with also_scenarios')
         self.worlds = tuple(_world(name, config)
                             for name in (config.scenario, *config.also_scenarios))
-        self._enter(self.worlds[0], 0)
+        self.world, self.sim = self.worlds[0], self.worlds[0].sims[0]
         self.mechanism = (SafetyMechanism(predictor or ConstantVelocityPredictor(),
                                           config.safety) if config.use_safety else None)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
@@ -128,11 +128,25 @@ class PadaiEnv(gym.Env):
         self.episode_count = 0  # episodes started, for the curriculum
         self._obs: Observation | None = None
 
-    def _enter(self, world: _World, sim_index: int) -> None:
-        self.world = world
-        self.scenario, self.modes, self.sims = world.scenario, world.modes, world.sims
-        self.sim = world.sims[sim_index]
-        self.speed_limit_mps, self.end_conditions = world.speed_limit_mps, world.end_conditions
+    @property
+    def scenario(self) -> Scenario:
+        return self.world.scenario
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        return self.world.modes
+
+    @property
+    def sims(self) -> tuple[Simulator, ...]:
+        return self.world.sims
+
+    @property
+    def speed_limit_mps(self) -> float:
+        return self.world.speed_limit_mps
+
+    @property
+    def end_conditions(self) -> EndConditions:
+        return self.world.end_conditions
 
     @property
     def last_observation(self) -> Observation:
@@ -166,10 +180,9 @@ class PadaiEnv(gym.Env):
         mode = options.get('mode', mode)
         sim_seed = int(options.get('sim_seed', sim_seed))
         bias = float(options.get('arrival_bias', self.curriculum_bias()))
-        sim_index = 0
+        self.world, self.sim = world, world.sims[0]
         if len(world.sims) > 1:
-            sim_index = int(self.np_random.integers(len(world.sims)))
-        self._enter(world, sim_index)
+            self.sim = world.sims[int(self.np_random.integers(len(world.sims)))]
         self.episode_count += 1
         self._obs = self.sim.reset(mode, sim_seed, arrival_bias=bias)
         return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias,
