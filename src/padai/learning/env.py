@@ -115,7 +115,8 @@ class PadaiEnv(gym.Env):
     def __init__(self, config: EnvConfig = EnvConfig(), predictor: Predictor | None = None):
         self.config = config
         if config.modes and config.also_scenarios:
-            raise ValueError('modes: name the modes of one scenario; not with also_scenarios')
+            raise ValueError('modes: modes belong to one scenario; not with several scenarios '
+                             '(also_scenarios)')
         self.worlds = tuple(_world(name, config)
                             for name in (config.scenario, *config.also_scenarios))
         self.world, self.sim = self.worlds[0], self.worlds[0].sims[0]
