@@ -131,6 +131,27 @@ def test_two_learner_actors_train_a_policy_the_project_serves(tmp_path):
 
 @pytest.mark.slow
 @needs_ray
+def test_an_rllib_run_over_two_scenarios_draws_both_and_names_them(tmp_path):
+    """`--scenario A B` on RLlib: each env runner builds the same several-scenario environment
+    as the local engine (`EnvConfig.also_scenarios`), the checkpoint names both, and the
+    policy it gives drives either."""
+    out = tmp_path / 'run'
+    assert TINY[:2] == ('--scenario', 'crossroad')
+    done = padai('train', '--engine', 'rllib', '--scenario', 't_intersection', 'crossroad',
+                 *TINY[2:], '--out', str(out))
+    assert done.returncode == 0, done.stderr[-3000:]
+    ckpt = load_checkpoint(out / 'last.pt')
+    check_policy(ckpt, out / 'last.pt')
+    assert (ckpt['env']['scenario'], ckpt['env']['also_scenarios']) == (
+        't_intersection', ['crossroad'])
+    for scenario in ('t_intersection', 'crossroad'):
+        done = padai('eval', '--scenario', scenario, '--planner', 'padai', '--checkpoint',
+                     str(out / 'last.pt'), '--episodes', '1', '--seed', '2000')
+        assert done.returncode == 0, done.stderr[-3000:]
+
+
+@pytest.mark.slow
+@needs_ray
 def test_rl_module_computes_what_the_actor_critic_does():
     from ray.rllib.core.columns import Columns
     from ray.rllib.core.distribution.torch.torch_distribution import TorchDiagGaussian

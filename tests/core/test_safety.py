@@ -347,3 +347,89 @@ def test_a_car_stopped_across_the_ego_lane_past_its_line_is_still_a_conflict():
     _, clear = _junction(12.0, 8.0, agent_back_m=-4.0)  # its rear has left the ego's lane
     assert mech.conflict_zones(replace(clear, agents=(replace(clear.agents[0], v_mps=0.0),)),
                                sc.ego.length_m, sc.ego.width_m) == ()
+
+
+def _pulled_out(d_m, v_mps, truck_ahead_m, yaw_rel_rad=0.1, truck_mps=5.0):
+    """An overtake observation with the ego pulled out to `d_m` left of its lane's centre at
+    `v_mps`, heading `yaw_rel_rad` left of the road, the truck `truck_ahead_m` ahead (centre to
+    centre; negative: behind) in the ego's lane at `truck_mps`, an oncoming car in the other
+    lane 60 m ahead."""
+    from dataclasses import replace
+
+    from padai.types import ObservedAgent
+
+    sc = load_scenario('overtake')
+    obs = Simulator(sc).reset('none', 0)
+    path = obs.road.route_path
+    s = 120.0
+    ex, ey = path.position(s, d_m)
+    h = float(path.heading(s))
+    ego = replace(obs.ego, x_m=float(ex), y_m=float(ey), yaw_rad=h + yaw_rel_rad, v_mps=v_mps,
+                  a_mps2=0.0, s_m=s, d_m=d_m)
+
+    def agent(agent_id, cls, ahead_m, d, yaw, v, length):
+        x, y = path.position(s + ahead_m, d)
+        return ObservedAgent(agent_id, cls, float(x), float(y), yaw, v, 0.0, length, 2.0,
+                             np.zeros((1, 5)), 0.0)
+
+    agents = (agent(1, 'truck', truck_ahead_m, 0.0, h, truck_mps, 12.0),
+              agent(3, 'car', 60.0, 3.5, h + np.pi, 15.0, 4.8))
+    return sc, replace(obs, ego=ego, agents=agents)
+
+
+def test_an_ego_in_the_oncoming_lane_steers_back_into_its_free_lane():
+    """The overtake variant's collision (`overtake_long_fast_truck`, `several`, seed 1011):
+    the response used to stop the ego where it was, half in the oncoming lane. With its own
+    lane free up to the truck it now steers back to the lane's centre, braking no harder than
+    lets it get there, within the curvature limit, and stands still in its lane."""
+    from padai.decision.safety import lane_return
+    from padai.decision.trajectory import check_trajectory
+
+    sc, obs = _pulled_out(1.7, 8.0, truck_ahead_m=40.0)
+    assert lane_return(obs, sc.ego.limits, 4.0) is not None
+    resp = proper_response(obs, 4.0, horizon_s=12.0, limits=sc.ego.limits)
+    path = obs.road.route_path
+    d = [path.project_point(x, y, obs.ego.s_m)[1] for x, y in zip(resp.x_m, resp.y_m)]
+    assert d[0] == pytest.approx(1.7, abs=1e-9)
+    assert abs(d[-1]) < 1e-6 and resp.v_mps[-1] == 0.0
+    assert np.all(np.diff(resp.v_mps) <= 1e-9)  # it only brakes
+    assert check_trajectory(resp, obs.t_s, sc.dt_s, np.array([obs.ego.x_m, obs.ego.y_m]),
+                            sc.ego.limits) is None
+    # Without the limits (the plain RSS response) the offset only settles: no return.
+    plain = proper_response(obs, 4.0, horizon_s=12.0)
+    assert path.project_point(plain.x_m[-1], plain.y_m[-1], obs.ego.s_m)[1] > 1.7
+
+
+def test_no_return_into_a_lane_taken_by_the_truck_or_from_the_own_lane():
+    from padai.decision.safety import lane_return
+
+    sc, beside = _pulled_out(2.5, 6.0, truck_ahead_m=5.0)  # alongside the truck
+    assert lane_return(beside, sc.ego.limits, 4.0) is None
+    sc, in_lane = _pulled_out(0.3, 8.0, truck_ahead_m=40.0, yaw_rel_rad=0.0)
+    assert lane_return(in_lane, sc.ego.limits, 4.0) is None
+    # Then the response is the one of before, bit for bit.
+    for obs in (beside, in_lane):
+        a = proper_response(obs, 4.0, limits=sc.ego.limits)
+        b = proper_response(obs, 4.0)
+        for name in ('t_s', 'x_m', 'y_m', 'yaw_rad', 'v_mps', 'a_mps2'):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+    sc, crawling = _pulled_out(1.7, 0.5, truck_ahead_m=40.0)
+    assert lane_return(crawling, sc.ego.limits, 4.0) is None
+    # Passed: back in front of a slow vehicle with room to stop behind the ego, not in front
+    # of a fast one.
+    sc, passed_slow = _pulled_out(1.7, 8.0, truck_ahead_m=-14.0, truck_mps=5.0)
+    assert lane_return(passed_slow, sc.ego.limits, 4.0) is not None
+    sc, passed_fast = _pulled_out(1.7, 8.0, truck_ahead_m=-14.0, truck_mps=15.0)
+    assert lane_return(passed_fast, sc.ego.limits, 4.0) is None
+
+
+def test_the_overtake_variant_collision_is_gone():
+    """`overtake_long_fast_truck`, `several`, seed 1011 with the shipped policy: a collision
+    before the lane return (docs/variants.md), a success with it."""
+    from padai.evaluation.rollout import run_episode
+    from padai.planners import make_planner
+
+    sc = load_scenario('variants/overtake_long_fast_truck')
+    record = run_episode(Simulator(sc), make_planner('padai', 'models/overtake/policy.pt'),
+                         'several', 1011)
+    assert record.outcome is Outcome.SUCCESS

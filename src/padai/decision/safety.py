@@ -259,6 +259,57 @@ def _time_to_cover(distance_m: float, v0_mps: float, v_mps: float, accel_mps2: f
     return t1 + (distance_m - d1) / v_mps
 
 
+RETURN_LAT_ACCEL_MPS2 = 3.0  # the lane return's highest lateral acceleration [m/s^2]
+RETURN_MARGIN_M = 3.0  # the own lane must be free this far beyond where the return ends [m]
+RETURN_MIN_SPEED_MPS = 1.0  # below this the ego cannot steer back; it stops where it is
+RETURN_FOLLOWER_REACTION_S = 1.0  # a follower in the own lane reacts to the ego this late [s]
+
+
+def lane_return(obs: Observation, limits: VehicleLimits, decel_mps2: float
+                ) -> tuple[np.ndarray, float] | None:
+    """How an ego whose body is out of its own lane (an overtake in the oncoming lane) gets
+    back: a lateral offset d(sigma), quintic in the arc length sigma driven from now, from its
+    offset and heading to its lane's centre with no lateral motion left, over the shortest
+    length L in whole metres on which the lateral acceleration stays within
+    `RETURN_LAT_ACCEL_MPS2` and the curvature within half the ego's limit while it brakes to a
+    stop at the end of it. (coefficients [6], L) or None: in its lane already, too slow to
+    steer, an observed agent in its own lane from beside it to `RETURN_MARGIN_M` beyond the
+    return (steering into a car is no way out), or one behind it there that could not stop
+    behind where the ego stops (reacting in `RETURN_FOLLOWER_REACTION_S`, braking at
+    `decel_mps2`): then the response stays where it is."""
+    ego, sc, path = obs.ego, obs.scenario, obs.road.route_path
+    half_lane = 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
+    if abs(ego.d_m) + 0.5 * sc.ego.width_m <= half_lane or ego.v_mps < RETURN_MIN_SPEED_MPS:
+        return None
+    slope = math.tan(math.remainder(ego.yaw_rad - float(path.heading(ego.s_m)), 2.0 * math.pi))
+    sigma = np.linspace(0.0, 1.0, 41)
+    for length in range(4, 61):
+        coeffs = quintic(ego.d_m, slope, 0.0, 0.0, 0.0, 0.0, float(length))
+        u = sigma * length
+        kappa = np.abs(evaluate(coeffs, u, 2))
+        v2 = ego.v_mps ** 2 * (1.0 - sigma)  # braking uniformly to a stop at u = L
+        if (kappa.max() <= 0.5 * limits.curvature_max_1pm
+                and (v2 * kappa).max() <= RETURN_LAT_ACCEL_MPS2):
+            break
+    else:
+        return None
+    rear = ego.s_m - 0.5 * sc.ego.length_m
+    stop_rear = rear + max(float(length), ego.v_mps ** 2 / (2.0 * decel_mps2))
+    reach = ego.s_m + 0.5 * sc.ego.length_m + length + RETURN_MARGIN_M
+    for a in obs.agents:
+        s, d, _ = path.project_point(a.x_m, a.y_m, ego.s_m)
+        if abs(d) >= half_lane + 0.5 * a.width_m:
+            continue  # not in the ego's lane
+        front = s + 0.5 * a.length_m
+        if front > rear and s - 0.5 * a.length_m < reach:
+            return None
+        v = max(a.v_mps, 0.0)
+        if front <= rear and (stop_rear - front
+                              < v * RETURN_FOLLOWER_REACTION_S + v * v / (2.0 * decel_mps2)):
+            return None
+    return coeffs, float(length)
+
+
 def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
                     dt_s: float = 0.1, zones: tuple[ConflictZone, ...] = (),
                     limits: VehicleLimits | None = None, in_lane: bool = False) -> Trajectory:
@@ -267,8 +318,27 @@ def proper_response(obs: Observation, decel_mps2: float, horizon_s: float = 3.0,
 
     With the conflict zones ahead (`SafetyMechanism.conflict_zones`) and the ego's `limits`
     it does not stop inside a zone where it need not (`response_plan`): it brakes harder to
-    stop before it, or clears it first (`clearing_trajectory`)."""
+    stop before it, or clears it first (`clearing_trajectory`). With the limits and no zone,
+    an ego whose body is out of its own lane steers back into it where that lane is free
+    (`lane_return`), braking no harder than lets it get there before it stops: standing in
+    the oncoming lane is where the oncoming car hits it."""
     ego, path = obs.ego, obs.road.route_path
+    back = (lane_return(obs, limits, decel_mps2)
+            if limits is not None and not zones and not in_lane else None)
+    if back is not None:
+        coeffs, length = back
+
+        def returning(tau: np.ndarray, s: np.ndarray, v: np.ndarray):
+            u = np.clip(s - ego.s_m, 0.0, length)
+            d = evaluate(coeffs, u)
+            xy = path.position(s, d)
+            slope = np.where(u < length, evaluate(coeffs, u, 1), 0.0)
+            rel = np.arctan2(slope, 1.0 - path.curvature(s) * d)
+            return xy[:, 0], xy[:, 1], path.heading(s) + rel
+
+        decel = min(decel_mps2, ego.v_mps ** 2 / (2.0 * length))
+        return stopping_trajectory(obs.t_s, ego.v_mps, decel, returning, ego.s_m, horizon_s,
+                                   dt_s)
     heading = float(path.heading(ego.s_m))
     d_dot = 0.0 if in_lane else ego.v_mps * math.sin(ego.yaw_rad - heading)
     settle = 1.5
