@@ -245,10 +245,11 @@ def test_report_rows_gated_results_apart_with_the_gate_table(tmp_path, capsys):
 
 
 def test_every_replacement_is_one_the_ego_may_follow():
-    """EMP's overtake behind the gate (seed 2003, `several`): the proper response's settling
-    lateral motion at a crawl exceeds the curvature limit there, so the gate brakes in lane
-    instead; the simulator refuses none of what the gate passes on."""
-    sim, gated, followed, observations = gated_episode('overtake', 'several', 2003, 'emp')
+    """EMP's overtake behind the gate (seed 2000, `several`; seed 2003 until the proper
+    response's lane return changed that episode): the proper response's settling lateral
+    motion at a crawl exceeds the curvature limit there, so the gate brakes in lane instead;
+    the simulator refuses none of what the gate passes on."""
+    sim, gated, followed, observations = gated_episode('overtake', 'several', 2000, 'emp')
     gate = gated.gate
     replaced = [k for k, v in enumerate(gated.verdicts) if not v.passed]
     assert replaced and not any(st.refused for st in sim.record.steps)

@@ -415,6 +415,11 @@ def test_no_return_into_a_lane_taken_by_the_truck_or_from_the_own_lane():
             assert np.array_equal(getattr(a, name), getattr(b, name))
     sc, crawling = _pulled_out(1.7, 0.5, truck_ahead_m=40.0)
     assert lane_return(crawling, sc.ego.limits, 4.0) is None
+    # Behind a vehicle ahead: only where the ego stops short of where that one could stop.
+    sc, standing = _pulled_out(1.7, 8.0, truck_ahead_m=15.0, truck_mps=0.0)
+    assert lane_return(standing, sc.ego.limits, 4.0) is None
+    sc, moving = _pulled_out(1.7, 8.0, truck_ahead_m=15.0, truck_mps=15.0)
+    assert lane_return(moving, sc.ego.limits, 4.0) is not None
     # Passed: back in front of a slow vehicle with room to stop behind the ego, not in front
     # of a fast one.
     sc, passed_slow = _pulled_out(1.7, 8.0, truck_ahead_m=-14.0, truck_mps=5.0)

@@ -260,7 +260,7 @@ def _time_to_cover(distance_m: float, v0_mps: float, v_mps: float, accel_mps2: f
 
 
 RETURN_LAT_ACCEL_MPS2 = 3.0  # the lane return's highest lateral acceleration [m/s^2]
-RETURN_MARGIN_M = 3.0  # the own lane must be free this far beyond where the return ends [m]
+RETURN_MARGIN_M = 1.0  # the ego stops this far behind where a vehicle ahead could stop [m]
 RETURN_MIN_SPEED_MPS = 1.0  # below this the ego cannot steer back; it stops where it is
 RETURN_FOLLOWER_REACTION_S = 1.0  # a follower in the own lane reacts to the ego this late [s]
 
@@ -273,10 +273,11 @@ def lane_return(obs: Observation, limits: VehicleLimits, decel_mps2: float
     length L in whole metres on which the lateral acceleration stays within
     `RETURN_LAT_ACCEL_MPS2` and the curvature within half the ego's limit while it brakes to a
     stop at the end of it. (coefficients [6], L) or None: in its lane already, too slow to
-    steer, an observed agent in its own lane from beside it to `RETURN_MARGIN_M` beyond the
-    return (steering into a car is no way out), or one behind it there that could not stop
-    behind where the ego stops (reacting in `RETURN_FOLLOWER_REACTION_S`, braking at
-    `decel_mps2`): then the response stays where it is."""
+    steer, or an observed agent in its own lane beside it, ahead of it where the ego would
+    stop less than `RETURN_MARGIN_M` behind where that one stops braking at the ego's limit
+    (RSS's worst case for a leader), or behind it where it could not stop behind the ego
+    (reacting in `RETURN_FOLLOWER_REACTION_S`, braking at `decel_mps2`): steering into a car
+    is no way out, and the response then stays where it is."""
     ego, sc, path = obs.ego, obs.scenario, obs.road.route_path
     half_lane = 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
     if abs(ego.d_m) + 0.5 * sc.ego.width_m <= half_lane or ego.v_mps < RETURN_MIN_SPEED_MPS:
@@ -293,20 +294,21 @@ def lane_return(obs: Observation, limits: VehicleLimits, decel_mps2: float
             break
     else:
         return None
-    rear = ego.s_m - 0.5 * sc.ego.length_m
-    stop_rear = rear + max(float(length), ego.v_mps ** 2 / (2.0 * decel_mps2))
-    reach = ego.s_m + 0.5 * sc.ego.length_m + length + RETURN_MARGIN_M
+    rear, front_now = ego.s_m - 0.5 * sc.ego.length_m, ego.s_m + 0.5 * sc.ego.length_m
+    travel = max(float(length), ego.v_mps ** 2 / (2.0 * decel_mps2))  # to the ego's stop
     for a in obs.agents:
         s, d, _ = path.project_point(a.x_m, a.y_m, ego.s_m)
         if abs(d) >= half_lane + 0.5 * a.width_m:
             continue  # not in the ego's lane
-        front = s + 0.5 * a.length_m
-        if front > rear and s - 0.5 * a.length_m < reach:
-            return None
-        v = max(a.v_mps, 0.0)
-        if front <= rear and (stop_rear - front
+        front, back, v = s + 0.5 * a.length_m, s - 0.5 * a.length_m, max(a.v_mps, 0.0)
+        if front > rear and back < front_now:
+            return None  # beside the ego
+        if back >= front_now and (back + v * v / (2.0 * limits.brake_max_mps2)
+                                  < front_now + travel + RETURN_MARGIN_M):
+            return None  # ahead: it could stop, braking at the limit, where the ego stops
+        if front <= rear and (rear + travel - front
                               < v * RETURN_FOLLOWER_REACTION_S + v * v / (2.0 * decel_mps2)):
-            return None
+            return None  # behind: it could not stop behind where the ego stops
     return coeffs, float(length)
 
 
