@@ -145,7 +145,7 @@ class SafetyMechanism:
             ego.append(Body(s, d, v * math.cos(rel), v * math.sin(rel), ego_length_m,
                             ego_width_m, 0.0))
         # The ego is in its correct lane while within its own lane's half width.
-        half_lane = 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
+        half_lane = _half_lane_m(obs)
         best = SafetyVerdict(True)
         for pred in preds:
             verdict = self._check_agent(ego, taus, pred, path, obs.ego, half_lane)
@@ -259,6 +259,11 @@ def _time_to_cover(distance_m: float, v0_mps: float, v_mps: float, accel_mps2: f
     return t1 + (distance_m - d1) / v_mps
 
 
+def _half_lane_m(obs: Observation) -> float:
+    """Half the width of the ego's own lane (the first of its route) [m]."""
+    return 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
+
+
 RETURN_LAT_ACCEL_MPS2 = 3.0  # the lane return's highest lateral acceleration [m/s^2]
 RETURN_MARGIN_M = 1.0  # the ego stops this far behind where a vehicle ahead could stop [m]
 RETURN_MIN_SPEED_MPS = 1.0  # below this the ego cannot steer back; it stops where it is
@@ -279,16 +284,15 @@ def lane_return(obs: Observation, limits: VehicleLimits, decel_mps2: float
     (reacting in `RETURN_FOLLOWER_REACTION_S`, braking at `decel_mps2`): steering into a car
     is no way out, and the response then stays where it is."""
     ego, sc, path = obs.ego, obs.scenario, obs.road.route_path
-    half_lane = 0.5 * obs.road.lanes[obs.road.ego_route[0]].width_m
+    half_lane = _half_lane_m(obs)
     if abs(ego.d_m) + 0.5 * sc.ego.width_m <= half_lane or ego.v_mps < RETURN_MIN_SPEED_MPS:
         return None
     slope = math.tan(math.remainder(ego.yaw_rad - float(path.heading(ego.s_m)), 2.0 * math.pi))
-    sigma = np.linspace(0.0, 1.0, 41)
+    sigma = np.linspace(0.0, 1.0, 41)  # along the return, as a fraction of its length
+    v2 = ego.v_mps ** 2 * (1.0 - sigma)  # braking uniformly to a stop at its end
     for length in range(4, 61):
         coeffs = quintic(ego.d_m, slope, 0.0, 0.0, 0.0, 0.0, float(length))
-        u = sigma * length
-        kappa = np.abs(evaluate(coeffs, u, 2))
-        v2 = ego.v_mps ** 2 * (1.0 - sigma)  # braking uniformly to a stop at u = L
+        kappa = np.abs(evaluate(coeffs, sigma * length, 2))
         if (kappa.max() <= 0.5 * limits.curvature_max_1pm
                 and (v2 * kappa).max() <= RETURN_LAT_ACCEL_MPS2):
             break
