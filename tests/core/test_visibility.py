@@ -146,6 +146,11 @@ def test_boxes_overlap_and_skipping_the_crossing_search_when_nothing_overlaps():
     hi = np.array([[1.0, 1.0], [3.0, 3.0], [11.0, 1.0]])
     assert not boxes_overlap(lo, hi)
     assert boxes_overlap(np.vstack([lo, [[0.5, 0.5]]]), np.vstack([hi, [[2.5, 2.5]]]))
+    # Against fixed boxes (the buildings), which are not compared with one another.
+    fixed = np.array([[[0.0, 5.0], [1.0, 6.0]], [[0.5, 5.5], [1.5, 6.5]]])
+    assert not boxes_overlap(lo, hi, fixed)
+    assert boxes_overlap(lo[:1], hi[:1], np.array([[[0.9, 0.9], [4.0, 4.0]]]))
+    assert not boxes_overlap(lo[:0], hi[:0], fixed)
     # Separate boxes: the region is the same with and without the crossing search.
     boxes = [box_corners(20.0, 0.0, 0.3, 6.0, 2.0)[0], box_corners(-15.0, 8.0, 1.0, 4.0, 2.0)[0]]
     edges = occluder_edges(boxes)

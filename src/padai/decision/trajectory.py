@@ -31,8 +31,10 @@ def turn_in_place(x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
                   curvature_max_1pm: float) -> str | None:
     """Why the poses turn faster than the car can steer over the distance it covers (a car
     cannot pivot: |yaw change| <= curvature_max x distance between samples), or None."""
-    ds = np.hypot(np.diff(x_m), np.diff(y_m))
-    turn = np.abs(wrap_angle(np.diff(yaw_rad)))
+    # Differences by slicing (np.diff's own arithmetic, without its per-call cost).
+    x_m, y_m, yaw_rad = (np.asarray(a, dtype=np.float64) for a in (x_m, y_m, yaw_rad))
+    ds = np.hypot(x_m[1:] - x_m[:-1], y_m[1:] - y_m[:-1])
+    turn = np.abs(wrap_angle(yaw_rad[1:] - yaw_rad[:-1]))
     excess = turn - (curvature_max_1pm * _LIMIT_SLACK * ds + _TURN_TOLERANCE_RAD)
     if len(excess) and excess.max() > 0.0:
         k = int(np.argmax(excess))
@@ -194,22 +196,24 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
         return 'trajectory arrays differ in length'
     if not np.isfinite(np.stack(arrays)).all():
         return 'trajectory holds NaN or infinite values'
-    dt = np.diff(traj.t_s)
+    t, v, x, y = (np.asarray(a, dtype=np.float64)
+                  for a in (traj.t_s, traj.v_mps, traj.x_m, traj.y_m))
+    dt = t[1:] - t[:-1]  # differences by slicing: np.diff without its per-call cost
     if (dt <= 0.0).any():
         return 'trajectory time is not strictly increasing'
     why = check_timing(traj, now_s, dt_s, ego_xy, start_tolerance_m, reach_m)
     if why is not None:
         return why
-    if (traj.v_mps < -1e-6).any():
+    if (v < -1e-6).any():
         return 'trajectory reverses (negative speed)'
-    accel = np.diff(traj.v_mps) / dt
+    accel = (v[1:] - v[:-1]) / dt
     if accel.max() > limits.accel_max_mps2 * _LIMIT_SLACK:
         return f'acceleration {accel.max():.2f} m/s^2 exceeds {limits.accel_max_mps2} m/s^2'
     if -accel.min() > limits.brake_max_mps2 * _LIMIT_SLACK:
         return f'deceleration {-accel.min():.2f} m/s^2 exceeds {limits.brake_max_mps2} m/s^2'
-    dx, dy = np.diff(traj.x_m), np.diff(traj.y_m)
+    dx, dy = x[1:] - x[:-1], y[1:] - y[:-1]
     ds = np.hypot(dx, dy)
-    covered = 0.5 * (traj.v_mps[:-1] + traj.v_mps[1:]) * dt  # what the speeds cover
+    covered = 0.5 * (v[:-1] + v[1:]) * dt  # what the speeds cover
     off = np.abs(ds - covered) - (_SPACING_TOLERANCE_M + _SPACING_SHARE * covered)
     if off.max() > 0.0:
         k = int(np.argmax(off))
@@ -219,12 +223,12 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
     if moving.any():
         # A car moves where it points: yaw must follow the direction of travel...
         travel = np.arctan2(dy[moving], dx[moving])
-        slip = np.abs(wrap_angle(travel - traj.yaw_rad[:-1][moving])).max()
+        slip = np.abs(wrap_angle(travel - np.asarray(traj.yaw_rad)[:-1][moving])).max()
         if slip > 0.35:
             return f'yaw disagrees with the direction of travel by {slip:.2f} rad'
         # ...and the path it traces must respect the curvature limit.
         if moving.sum() >= 2:
-            kappa = (np.abs(wrap_angle(np.diff(travel))) / ds[moving][1:]).max()
+            kappa = (np.abs(wrap_angle(travel[1:] - travel[:-1])) / ds[moving][1:]).max()
             if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
                 return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
     return turn_in_place(traj.x_m, traj.y_m, traj.yaw_rad, limits.curvature_max_1pm)

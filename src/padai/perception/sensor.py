@@ -78,6 +78,8 @@ class Perception:
         # Axis-aligned boxes of the buildings [B, 2, 2], for the overlap test.
         self.building_boxes = np.array(
             [[b.min(axis=0), b.max(axis=0)] for b in self.buildings]).reshape(-1, 2, 2)
+        self.buildings_overlap = boxes_overlap(self.building_boxes[:, 0],
+                                               self.building_boxes[:, 1])
         self.building_edges = occluder_edges(self.buildings)
         self.reset()
 
@@ -90,26 +92,24 @@ class Perception:
         """The visible region [K, 2] from the sensor at `origin` [2], with the buildings and
         the vehicles of `footprints` [N, 4, 2] as occluders."""
         edges = self.building_edges
-        boxes = self.building_boxes
+        overlap = self.buildings_overlap
         if len(footprints):
             edges = np.concatenate([edges, occluder_edges(footprints)])
-            boxes = np.concatenate(
-                [boxes, np.stack([footprints.min(axis=1), footprints.max(axis=1)], axis=1)])
+            lo, hi = footprints.min(axis=1), footprints.max(axis=1)
+            overlap = overlap or boxes_overlap(lo, hi, self.building_boxes)
         # Overlapping occluders need the (costlier) search for crossing edges; they are rare.
-        overlap = boxes_overlap(boxes[:, 0], boxes[:, 1])
         return visible_region(origin, self.range_m, edges, self.config.arc_tolerance_m,
                               overlap)
 
-    def sees(self, region: np.ndarray, origin: np.ndarray, footprints: np.ndarray
-             ) -> np.ndarray:
+    def sees(self, region: np.ndarray, footprints: np.ndarray) -> np.ndarray:
         """Which of `footprints` [N, 4, 2] are (partly) inside `region` [N] bool."""
-        return observed_mask(region, footprints, origin, self.range_m)
+        return observed_mask(region, footprints)
 
     def update(self, t_s: float, origin: np.ndarray, world: WorldAgents) -> Percept:
         """Perceive the world at time t_s from the sensor at `origin` [2]."""
         foot = world.footprints
         region = self.region(origin, foot)
-        seen = self.sees(region, origin, foot)
+        seen = self.sees(region, foot)
         for agent_id, cls, st, acc, s in zip(world.ids.tolist(), world.classes, world.states,
                                              world.accel.tolist(), seen):
             if s:

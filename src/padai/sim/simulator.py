@@ -186,7 +186,7 @@ class Simulator:
         def hidden(ag: Agent) -> bool:
             x, y, yaw = ag.pose()
             foot = box_corners_one(x, y, yaw, ag.spec.length_m, ag.spec.width_m)
-            return not self.perception.sees(region, origin, foot[None])[0]
+            return not self.perception.sees(region, foot[None])[0]
 
         for ag in due:
             time_at_trigger(ag, self.t, self.ego.s_m, self.ego.v_mps, self.scenario.dt_s,
