@@ -14,7 +14,8 @@ from policy_checkpoints import TINY_RUN, train_cli
 
 from padai.decision.policy_io import EnvConfig
 from padai.learning.env import PadaiEnv
-from padai.learning.teacher import behaviour_clone, collect, OvertakeTeacher, PretrainConfig
+from padai.learning.teacher import (behaviour_clone, collect, OvertakeTeacher, PretrainConfig,
+                                   SoapTeacher)
 from padai.model import build_actor_critic, obs_to_torch, PolicyConfig
 from padai.world.scenario import load_scenario
 
@@ -85,6 +86,33 @@ def test_teacher_never_asks_for_an_infeasible_lateral_move():
 
 
 @pytest.mark.slow
+def test_soap_teacher_caps_its_plan_where_the_mechanism_refuses_and_resets_per_episode():
+    """T-intersection, `early`, validation seed 2001: the side car comes out in front of the
+    ego and drives ahead of it. SOAP's plan speeds up behind it, a primitive the mechanism
+    refuses (its whole 3 s horizon is checked); the teacher asks for less, and the episode
+    succeeds instead of braking and asking again until the timeout."""
+    env, teacher = PadaiEnv(EnvConfig(scenario='t_intersection')), SoapTeacher()
+    resets = []
+    reset = teacher.planner.reset
+    teacher.planner.reset = lambda scenario: (resets.append(env.last_observation.t_s),
+                                              reset(scenario))
+    outcomes, capped = [], 0
+    for mode, seed in (('early', 2001), ('none', 2000)):
+        env.reset(options={'mode': mode, 'sim_seed': seed})
+        done, info = False, {}
+        while not done:
+            obs = env.last_observation
+            v, d = teacher(obs)
+            assert 0.0 <= v <= teacher.plan_speed_mps + 1e-9
+            capped += v < teacher.plan_speed_mps - 1e-9
+            _, _, terminated, truncated, info = env.step(env.end_conditions.to_action(v, d))
+            done = terminated or truncated
+        outcomes.append(info['outcome'])
+    assert outcomes == ['success', 'success']
+    assert resets == [0.0, 0.0]  # the planner starts each episode afresh, and only then
+    assert capped >= 1
+
+
 def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic():
     make = partial(PadaiEnv, OVERTAKE)
     cfg = PretrainConfig(episodes=2, epochs=25, minibatch=8)

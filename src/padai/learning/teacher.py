@@ -29,10 +29,12 @@ import shapely
 import torch
 
 from padai.decision.policy_io import EnvConfig, route_speed_limit_mps
-from padai.decision.primitives import frenet_state, generate
+from padai.decision.primitives import frenet_state, generate, SmpConfig
+from padai.decision.safety import PrimitiveRunner, SafetyConfig, SafetyMechanism
 from padai.learning.env import PadaiEnv
 from padai.learning.ppo import stack_obs
 from padai.model import ActorCritic, obs_to_torch
+from padai.prediction.predictor import ConstantVelocityPredictor
 from padai.types import Observation
 
 
@@ -110,8 +112,54 @@ class OvertakeTeacher:
         return clear
 
 
+class SoapTeacher:
+    """SOAP (`soap_fast`) as a teacher through the primitives, for the junctions: at each
+    decision it plans from the perceived observation as the planner does and asks for the
+    speed its plan reaches at the primitive's horizon, at the lateral offset of the planned
+    pose there; where the safety mechanism (constant-velocity predictions, the default
+    settings, as in training) would refuse that primitive, the highest speed below it in
+    steps of `speed_step_mps` that it accepts (SOAP replans every 0.1 s and follows a plan
+    for 0.5 s; a primitive's whole horizon is checked). The planner is reset when a new
+    episode begins (the simulation time goes back) or the scenario changes.
+
+    SOAP plans here once per decision (every T_exec), not every 0.1 s step as `padai eval`
+    runs it: its shadows of hidden space are stepped over the decision interval, so space
+    seen in between and hidden again counts as possibly occupied (more cautious than the
+    planner itself, never less)."""
+
+    def __init__(self, horizon_s: float = SmpConfig().horizon_s, speed_step_mps: float = 1.0):
+        from padai.planners.soap_fast import SoapFastPlanner
+
+        self.planner = SoapFastPlanner()
+        self.mechanism = SafetyMechanism(ConstantVelocityPredictor(), SafetyConfig())
+        self.horizon_s = horizon_s
+        self.speed_step_mps = speed_step_mps
+        self._last: tuple[str, float] | None = None  # (scenario file, time) of the last call
+        self.plan_speed_mps = 0.0  # the last plan's speed at the horizon, before the cap
+
+    def __call__(self, obs: Observation) -> tuple[float, float]:
+        """(v_xe, d_ye): SOAP's plan's, or the highest speed below it the mechanism accepts
+        (0 at the current lateral offset when none is)."""
+        if self._last is None or obs.scenario.file != self._last[0] or obs.t_s < self._last[1]:
+            self.planner.reset(obs.scenario)
+        self._last = (obs.scenario.file, obs.t_s)
+        traj = self.planner.plan(obs)
+        x, y, _, v_plan = traj.sample(obs.t_s + self.horizon_s)
+        self.plan_speed_mps = v_plan
+        path = obs.road.route_path
+        d = float(path.project_point(x, y, obs.ego.s_m + obs.ego.v_mps * self.horizon_s)[1])
+        state = frenet_state(obs.ego, path)
+        for v in np.arange(v_plan, 0.0, -self.speed_step_mps):
+            prim = generate(state, float(v), d, path, obs.t_s, obs.scenario.ego.limits)
+            if prim.infeasible is None and not PrimitiveRunner(
+                    obs, prim, self.mechanism, obs.scenario.ego).risky:
+                return float(v), d
+        return 0.0, float(obs.ego.d_m)
+
+
 TEACHERS: dict[str, Callable[[], Callable[[Observation], tuple[float, float]]]] = {
     'overtake': OvertakeTeacher,
+    'soap': SoapTeacher,
 }
 
 

@@ -139,8 +139,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                  help='reward cost per second of driving')
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
-                   help='behaviour-clone this teacher before PPO (known: overtake; default: '
-                   'none)')
+                   help='behaviour-clone this teacher before PPO (known: overtake, soap: '
+                   'SOAP through the primitives, for the junctions; default: none)')
     field_option(t, '--teacher-episodes', type=int,
                  help='demonstration episodes', owner=f'{_PRETRAIN}.episodes')
     field_option(t, '--teacher-epochs', type=int,

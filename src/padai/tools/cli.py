@@ -313,7 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('teacher', help='the scripted teacher of `padai train --teacher` alone '
                        "on padai eval's episodes: outcome rates and mean speed as JSON")
     p.add_argument('--scenario', default='overtake', help='shipped name or path to a YAML file')
-    p.add_argument('--teacher', default='overtake', help='the teacher (known: overtake)')
+    p.add_argument('--teacher', default='overtake',
+                   help='the teacher (known: overtake, soap; default: overtake)')
     p.add_argument('--episodes', type=int, default=100, help='episodes, modes cycled evenly')
     p.add_argument('--seed', type=int, default=1000, help='base seed: episode i runs seed + i')
     p.set_defaults(fn=cmd_teacher)
