@@ -121,8 +121,8 @@ def visible_region(origin: np.ndarray, range_m: float, edges: np.ndarray,
 
 def boxes_overlap(lo: np.ndarray, hi: np.ndarray, others: np.ndarray | None = None) -> bool:
     """Whether any two of the axis-aligned boxes [N, 2] (lower and upper corners) overlap, or,
-    with `others` [B, 2, 2] (boxes known not to overlap one another), any of them one of
-    those."""
+    with `others` [B, 2, 2], any of them one of those (which are not tested against one
+    another: the buildings, whose overlap `Perception` tests once)."""
     n = len(lo)
     touch = ((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :])).all(-1)
     if n > 1 and touch[~np.eye(n, dtype=bool)].any():
