@@ -113,6 +113,7 @@ def test_soap_teacher_caps_its_plan_where_the_mechanism_refuses_and_resets_per_e
     assert capped >= 1
 
 
+@pytest.mark.slow
 def test_behaviour_cloning_moves_the_actor_to_the_teacher_and_is_deterministic():
     make = partial(PadaiEnv, OVERTAKE)
     cfg = PretrainConfig(episodes=2, epochs=25, minibatch=8)

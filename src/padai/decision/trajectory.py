@@ -196,8 +196,8 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
         return 'trajectory arrays differ in length'
     if not np.isfinite(np.stack(arrays)).all():
         return 'trajectory holds NaN or infinite values'
-    t, v, x, y = (np.asarray(a, dtype=np.float64)
-                  for a in (traj.t_s, traj.v_mps, traj.x_m, traj.y_m))
+    t, v, x, y, yaw = (np.asarray(a, dtype=np.float64)
+                       for a in (traj.t_s, traj.v_mps, traj.x_m, traj.y_m, traj.yaw_rad))
     dt = t[1:] - t[:-1]  # differences by slicing: np.diff without its per-call cost
     if (dt <= 0.0).any():
         return 'trajectory time is not strictly increasing'
@@ -223,7 +223,7 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
     if moving.any():
         # A car moves where it points: yaw must follow the direction of travel...
         travel = np.arctan2(dy[moving], dx[moving])
-        slip = np.abs(wrap_angle(travel - np.asarray(traj.yaw_rad)[:-1][moving])).max()
+        slip = np.abs(wrap_angle(travel - yaw[:-1][moving])).max()
         if slip > 0.35:
             return f'yaw disagrees with the direction of travel by {slip:.2f} rad'
         # ...and the path it traces must respect the curvature limit.
@@ -231,4 +231,4 @@ def check_trajectory(traj: Trajectory, now_s: float, dt_s: float, ego_xy: np.nda
             kappa = (np.abs(wrap_angle(travel[1:] - travel[:-1])) / ds[moving][1:]).max()
             if kappa > limits.curvature_max_1pm * _LIMIT_SLACK:
                 return f'curvature {kappa:.3f} 1/m exceeds {limits.curvature_max_1pm} 1/m'
-    return turn_in_place(traj.x_m, traj.y_m, traj.yaw_rad, limits.curvature_max_1pm)
+    return turn_in_place(x, y, yaw, limits.curvature_max_1pm)
