@@ -89,7 +89,7 @@ def test_teacher_never_asks_for_an_infeasible_lateral_move():
 def test_soap_teacher_caps_its_plan_where_the_mechanism_refuses_and_resets_per_episode():
     """T-intersection, `early`, validation seed 2001: the side car comes out in front of the
     ego and drives ahead of it. SOAP's plan speeds up behind it, a primitive the mechanism
-    refuses (its whole 3 s horizon is checked); the teacher asks for less, and the episode
+    refuses (RSS against that car); the teacher asks for less, and the episode
     succeeds instead of braking and asking again until the timeout."""
     env, teacher = PadaiEnv(EnvConfig(scenario='t_intersection')), SoapTeacher()
     resets = []

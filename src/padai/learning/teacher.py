@@ -118,9 +118,10 @@ class SoapTeacher:
     speed its plan reaches at the primitive's horizon, at the lateral offset of the planned
     pose there; where the safety mechanism (constant-velocity predictions, the default
     settings, as in training) would refuse that primitive, the highest speed below it in
-    steps of `speed_step_mps` that it accepts (SOAP replans every 0.1 s and follows a plan
-    for 0.5 s; a primitive's whole horizon is checked). The planner is reset when a new
-    episode begins (the simulation time goes back) or the scenario changes.
+    steps of `speed_step_mps` that it accepts (SOAP replans every 0.1 s and keeps a plan for
+    at most 0.5 s, while a primitive runs for T_exec under the mechanism's check). The
+    planner is reset when a new episode begins (the simulation time goes back) or the
+    scenario changes.
 
     SOAP plans here once per decision (every T_exec), not every 0.1 s step as `padai eval`
     runs it: its shadows of hidden space are stepped over the decision interval, so space
