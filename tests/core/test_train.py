@@ -32,6 +32,9 @@ def test_ablation_switches_reach_the_env_config():
     assert not cfg.observation.use_visible_region
     assert cfg.t_exec_s == 0.5 and not cfg.use_safety and cfg.modes == ('early', 'late')
     assert cfg.curriculum_start_bias == 0.5 and cfg.curriculum_episodes == 100
+    reward = env_config(parse('--time-cost', '0.2', '--collision-reward', '-40')).reward
+    assert reward.time_cost_per_s == 0.2 and reward.collision == -40.0
+    assert reward.goal == default.reward.goal  # the terms not given keep their defaults
     ppo = ppo_config(parse('--num-envs', '4', '--lr', '1e-4', '--sync'))
     assert ppo.num_envs == 4 and ppo.learning_rate == 1e-4 and not ppo.async_envs
     assert ppo.num_steps == ppo_config(parse()).num_steps  # PPOConfig's default

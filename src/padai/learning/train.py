@@ -137,6 +137,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     field_option(p, '--time-cost', dest='time_cost_per_s', metavar='TIME_COST', type=float,
                  owner='padai.decision.policy_io:RewardConfig.time_cost_per_s',
                  help='reward cost per second of driving')
+    field_option(p, '--collision-reward', dest='collision', metavar='REWARD', type=float,
+                 owner='padai.decision.policy_io:RewardConfig.collision',
+                 help='reward of a step that ends in a collision')
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
                    help='behaviour-clone this teacher before PPO (known: overtake, soap: '
@@ -170,7 +173,7 @@ def env_config(args: argparse.Namespace):
 
     base = EnvConfig()
     obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
-    reward = replace(base.reward, **given(args, 'time_cost_per_s'))
+    reward = replace(base.reward, **given(args, 'time_cost_per_s', 'collision'))
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
     if args.sensor_ranges_m is not None:
         modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)
