@@ -438,3 +438,50 @@ def test_the_overtake_variant_collision_is_gone():
     record = run_episode(Simulator(sc), make_planner('padai', 'models/overtake/policy.pt'),
                          'several', 1011)
     assert record.outcome is Outcome.SUCCESS
+
+
+# --- Phantom vehicles in the hidden space (SafetyConfig.phantom_speed_mps) --------------------
+
+def _phantom_mechanism(speed_mps=16.0):
+    from padai.decision.safety import SafetyConfig
+
+    return SafetyMechanism(ConstantVelocityPredictor(), SafetyConfig(phantom_speed_mps=speed_mps))
+
+
+def test_a_phantom_stands_where_the_side_road_goes_out_of_view():
+    from dataclasses import replace
+
+    from padai.decision.safety import PHANTOM_ID
+
+    obs = Simulator(load_scenario('t_intersection')).reset('none', 0)
+    (ph,) = _phantom_mechanism().phantoms(obs)
+    assert ph.agent_id == PHANTOM_ID and ph.v_mps == 16.0
+    assert ph.x_m == pytest.approx(1.75) and ph.y_m < -5.5  # on the side road, past the corner
+    assert ph.yaw_rad == pytest.approx(np.pi / 2)  # northbound, towards the ego lane
+    import shapely
+    assert not shapely.contains_xy(shapely.Polygon(obs.visible_region), ph.x_m, ph.y_m)
+    assert shapely.contains_xy(shapely.Polygon(obs.visible_region), ph.x_m, ph.y_m + 1.0)
+    assert _phantom_mechanism(0.0).phantoms(obs) == ()  # the paper's mechanism: none
+    everything = np.array([[-500.0, -500.0], [500.0, -500.0], [500.0, 500.0], [-500.0, 500.0]])
+    assert _phantom_mechanism().phantoms(replace(obs, visible_region=everything)) == ()
+
+
+@pytest.mark.parametrize('v_mps, safe', [(12.0, False), (3.0, True)])
+def test_a_hidden_side_road_limits_the_speed_into_the_junction(v_mps, safe):
+    """8 m before the zone with the side road hidden 5 m below the ego lane and nobody seen: a
+    car could come out of the hidden part at 16 m/s, so only a speed the ego can still stop
+    from (at RSS's b_max) is safe; without phantoms there is nothing to check."""
+    from padai.decision.safety import PHANTOM_ID
+
+    sc, obs = _junction(8.0 + 0.5 * 4.8 + 0.5 * 1.8, v_mps)
+    obs = type(obs)(**{**obs.__dict__, 'agents': ()})
+    prim = generate(frenet_state(obs.ego, obs.road.route_path), v_mps, 0.0, obs.road.route_path,
+                    obs.t_s, sc.ego.limits)
+    verdict = _phantom_mechanism().check(prim.trajectory(), obs, sc.ego.length_m, sc.ego.width_m)
+    assert verdict.safe is safe
+    if not safe:
+        assert verdict.agent_id == PHANTOM_ID and verdict.rule == 'crossing_conflict'
+    assert SafetyMechanism(ConstantVelocityPredictor()).check(
+        prim.trajectory(), obs, sc.ego.length_m, sc.ego.width_m).safe
+    (zone,) = _phantom_mechanism().conflict_zones(obs, sc.ego.length_m, sc.ego.width_m)
+    assert zone.agent_id == PHANTOM_ID and zone.enter_s_m > obs.ego.s_m  # the response sees it

@@ -15,17 +15,21 @@ ego's lane offset.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from padai.decision.polynomial import evaluate, quintic
 from padai.decision.primitives import Primitive
 from padai.decision.rss import Body, check_crossing, check_pair, rss_preset, RssParams
 from padai.decision.trajectory import clearing_trajectory, stopping_trajectory, Trajectory
-from padai.prediction.predictor import Prediction, Predictor
-from padai.types import EgoState, Observation
+from padai.perception.hidden import crossing_routes, first_hidden_s
+from padai.prediction.predictor import ConstantVelocityPredictor, Prediction, Predictor
+from padai.types import EgoState, Observation, ObservedAgent
 from padai.world.road import Polyline
 from padai.world.scenario import EgoSpec, VehicleLimits
 
@@ -38,6 +42,13 @@ class SafetyConfig:
     horizon_s: float = 1.0  # short-term prediction and check horizon [s]
     dt_s: float = 0.1  # check resolution [s]
     crossing_look_m: float = 60.0  # how far along its heading a crossing agent is followed [m]
+    phantom_speed_mps: float = 0.0
+    """Speed of the phantom vehicles [m/s]; 0: none (the paper's mechanism, observed agents
+    only). Else one phantom stands on every route that crosses the ego route, at its point
+    nearest the crossing (within `crossing_look_m`) that the ego cannot see, heading for the
+    crossing at this speed, and the mechanism checks against it as against an observed
+    crossing car, except that the ego may brake as hard as its RSS `brake_max_mps2` to stop
+    for one (it may not exist; `SafetyMechanism.phantoms`)."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +81,7 @@ def _crossing_zone(path: Polyline, d_ego: float, x_m: float, y_m: float, yaw_rad
 
 
 _ZONE_CHUNK = 24  # ray points per projection in _crossing_zone (12 m)
+_CONSTANT_VELOCITY = ConstantVelocityPredictor()  # phantoms keep their speed and heading
 
 
 def _is_crossing(rel_heading_rad: float) -> bool:
@@ -116,23 +128,67 @@ CLEAR_SPEED_MPS = 3.0  # the least speed at which the proper response clears a z
 CLEAR_BUFFER_S = 0.5  # a zone is cleared only when the ego leaves it this long before the agent
 
 
+PHANTOM_LENGTH_M = 4.5  # the body of a phantom vehicle [m]
+PHANTOM_WIDTH_M = 1.8
+PHANTOM_SAMPLE_M = 1.0  # spacing of the visibility samples along a crossing route [m]
+PHANTOM_ID = -1  # the phantom of crossing route k has agent id PHANTOM_ID - k
+
+
 class SafetyMechanism:
-    """Checks ego trajectories against RSS on predicted futures of observed agents."""
+    """Checks ego trajectories against RSS on predicted futures of observed agents (and of
+    phantom vehicles in the hidden space, where configured)."""
 
     def __init__(self, predictor: Predictor, config: SafetyConfig = SafetyConfig()):
         self.predictor = predictor
         self.config = config
         self.params: RssParams = rss_preset(config.rss_preset)
+        # A phantom may not exist: the ego may brake for it as hard as RSS lets a leader brake.
+        self.phantom_params = dataclasses.replace(self.params,
+                                                  brake_min_mps2=self.params.brake_max_mps2)
+        self._routes: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # by road
+        self._phantoms: tuple[Observation, tuple[ObservedAgent, ...]] | None = None  # the last
+
+    def phantoms(self, obs: Observation) -> tuple[ObservedAgent, ...]:
+        """The phantom vehicles of `obs` (none unless `phantom_speed_mps` > 0): on every route
+        that crosses the ego route (`padai.perception.hidden.crossing_routes`), a car at the
+        route's first sample upstream of the crossing, within `crossing_look_m`, outside the
+        visible region, heading along the route at `phantom_speed_mps`; none on a route seen
+        all that way."""
+        speed = self.config.phantom_speed_mps
+        if speed <= 0.0:
+            return ()
+        if self._phantoms is not None and self._phantoms[0] is obs:
+            return self._phantoms[1]
+        routes = self._routes.get(obs.road)
+        if routes is None:
+            routes = self._routes[obs.road] = tuple(
+                dataclasses.replace(r, samples_s=r.samples_s[near], samples_xy=r.samples_xy[near])
+                for r in crossing_routes(obs.road, PHANTOM_SAMPLE_M)
+                for near in [r.samples_s >= r.s_other_m - self.config.crossing_look_m])
+        region = shapely.Polygon(obs.visible_region)
+        out = []
+        for k, route in enumerate(routes):
+            s = first_hidden_s(route, region)
+            if s is None:
+                continue
+            (x, y), yaw = route.path.position(s), float(route.path.heading(s))
+            out.append(ObservedAgent(PHANTOM_ID - k, 'car', float(x), float(y), yaw, speed, 0.0,
+                                     PHANTOM_LENGTH_M, PHANTOM_WIDTH_M,
+                                     np.array([[obs.t_s, x, y, speed, yaw]]), 0.0))
+        self._phantoms = (obs, tuple(out))
+        return self._phantoms[1]
 
     def check(self, traj: Trajectory, obs: Observation, ego_length_m: float,
               ego_width_m: float) -> SafetyVerdict:
         """Is following `traj` from now RSS-safe over the check horizon?"""
         cfg = self.config
-        if not obs.agents:
+        phantoms = self.phantoms(obs)
+        if not obs.agents and not phantoms:
             return SafetyVerdict(True)
         path = obs.road.route_path
-        preds = self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
-                                       observation=obs)
+        preds = (self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
+                                        observation=obs) if obs.agents else [])
+        preds += _CONSTANT_VELOCITY.predict(phantoms, obs.t_s, cfg.horizon_s, cfg.dt_s)
         taus = preds[0].t_s
         taus = taus[taus <= traj.t_s[-1] + 1e-9]
         ego = []
@@ -148,7 +204,8 @@ class SafetyMechanism:
         half_lane = _half_lane_m(obs)
         best = SafetyVerdict(True)
         for pred in preds:
-            verdict = self._check_agent(ego, taus, pred, path, obs.ego, half_lane)
+            params = self.phantom_params if pred.agent_id <= PHANTOM_ID else self.params
+            verdict = self._check_agent(ego, taus, pred, path, obs.ego, half_lane, params)
             if not verdict.safe:
                 return verdict
             if verdict.margin_m < best.margin_m:
@@ -156,8 +213,7 @@ class SafetyMechanism:
         return best
 
     def _check_agent(self, ego: list[Body], taus: np.ndarray, pred: Prediction, path: Polyline,
-                     ego_now: EgoState, half_lane_m: float) -> SafetyVerdict:
-        p = self.params
+                     ego_now: EgoState, half_lane_m: float, p: RssParams) -> SafetyVerdict:
         s0, d0, heading0 = path.project_point(float(pred.x_m[0]), float(pred.y_m[0]),
                                               ego_now.s_m)
         rel0 = math.remainder(float(pred.yaw_rad[0]) - heading0, 2.0 * math.pi)
@@ -195,11 +251,11 @@ class SafetyMechanism:
 
     def conflict_zones(self, obs: Observation, ego_length_m: float, ego_width_m: float
                        ) -> tuple[ConflictZone, ...]:
-        """The conflict zones of the observed crossing agents on the ego's route ahead, from
-        their present poses (the zones `check` puts at the start of its horizon)."""
+        """The conflict zones of the observed crossing agents (and phantoms) on the ego's route
+        ahead, from their present poses (the zones `check` puts at the start of its horizon)."""
         path, ego = obs.road.route_path, obs.ego
         zones = []
-        for a in obs.agents:
+        for a in obs.agents + self.phantoms(obs):
             s, d, heading = path.project_point(a.x_m, a.y_m, ego.s_m)
             if not _is_crossing(math.remainder(a.yaw_rad - heading, 2.0 * math.pi)):
                 continue

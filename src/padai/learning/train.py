@@ -140,6 +140,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     field_option(p, '--collision-reward', dest='collision', metavar='REWARD', type=float,
                  owner='padai.decision.policy_io:RewardConfig.collision',
                  help='reward of a step that ends in a collision')
+    field_option(p, '--phantom-speed', dest='phantom_speed_mps', metavar='MPS', type=float,
+                 owner='padai.decision.safety:SafetyConfig.phantom_speed_mps',
+                 help='safety mechanism: phantom vehicles at this speed where a route that '
+                 'crosses the ego route is hidden, 0: none (the paper\'s mechanism)')
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
                    help='behaviour-clone this teacher before PPO (known: overtake, soap: '
@@ -174,12 +178,13 @@ def env_config(args: argparse.Namespace):
     base = EnvConfig()
     obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
     reward = replace(base.reward, **given(args, 'time_cost_per_s', 'collision'))
+    safety = replace(base.safety, **given(args, 'phantom_speed_mps'))
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
     if args.sensor_ranges_m is not None:
         modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)
     first, *also = args.scenario
     return replace(base, scenario=first, also_scenarios=tuple(also), observation=obs,
-                   reward=reward, **modes,
+                   reward=reward, safety=safety, **modes,
                    **given(args, 't_exec_s', 'use_safety', 'curriculum_start_bias',
                            'curriculum_episodes'))
 

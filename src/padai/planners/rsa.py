@@ -20,11 +20,11 @@ import numpy as np
 import shapely
 
 from padai.decision.trajectory import Trajectory
+from padai.perception.hidden import crossing_routes, CrossingRoute, first_hidden_s
 from padai.planners.lateral import LateralMove
 from padai.types import Observation
-from padai.world.road import build_road, Polyline
+from padai.world.road import build_road
 from padai.world.scenario import Scenario
-from padai.world.traffic import route_crossing
 
 
 @dataclass(frozen=True)
@@ -41,38 +41,6 @@ class RsaParams:
     overtake_trigger_m: float = 30.0  # consider passing a slower leader this close [m]
     overtake_return_m: float = 10.0  # return once this far past the leader [m]
     lane_change_s: float = 3.0  # lateral move duration [s]
-
-
-@dataclass(frozen=True)
-class _Conflict:
-    """A route that crosses the ego route: its polyline and where the two meet."""
-
-    path: Polyline
-    s_other_m: float  # crossing along the other route
-    s_ego_m: float  # crossing along the ego route
-    half_width_m: float  # half width of the other lane: the zone's extent along the ego route
-    ego_half_width_m: float  # half width of the ego lane: the zone's extent along the other
-    speed_limit_mps: float
-    samples_s: np.ndarray  # arc lengths upstream of the crossing, nearest first
-    samples_xy: np.ndarray  # their positions [K, 2]
-
-
-def _lane_chains(road) -> list[list[str]]:
-    """Every route through the map: chains of successors from lanes nobody leads into."""
-    targets = {s for lane in road.lanes.values() for s in lane.successors}
-    chains = []
-
-    def walk(chain):
-        succ = road.lanes[chain[-1]].successors
-        if not succ:
-            chains.append(chain)
-        for nxt in succ:
-            if nxt not in chain:
-                walk(chain + [nxt])
-    for lane_id in road.lanes:
-        if lane_id not in targets:
-            walk([lane_id])
-    return chains
 
 
 class RsaPlanner:
@@ -93,19 +61,8 @@ class RsaPlanner:
         self.scenario, self._scenario_file = scenario, scenario.file
         ego_lane = road.lanes[scenario.ego.route[0]]
         self.speed_limit = ego_lane.speed_limit_mps
-        self.conflicts = []
-        for chain in _lane_chains(road):
-            if chain == list(road.ego_route):
-                continue
-            path = road.route(chain)
-            cross = route_crossing(path, road.route_path)
-            if cross is None:
-                continue
-            lane = road.lanes[chain[0]]
-            s_up = np.arange(cross[0], -1e-9, -self.p.sample_step_m)
-            self.conflicts.append(_Conflict(path, cross[0], cross[1], 0.5 * lane.width_m,
-                                            0.5 * ego_lane.width_m, lane.speed_limit_mps, s_up,
-                                            path.position(s_up)))
+        self.ego_half_width_m = 0.5 * ego_lane.width_m  # the zone's extent along the others
+        self.conflicts = crossing_routes(road, self.p.sample_step_m)
         lo, hi = scenario.ego.lateral_offset_range_m
         self.pass_offset = hi if abs(hi) >= abs(lo) else lo
 
@@ -135,22 +92,21 @@ class RsaPlanner:
         acc = min(acc, self._follow_accel(obs))
         return max(acc, -spec.limits.brake_max_mps2)
 
-    def _earliest_arrival(self, c: _Conflict, obs: Observation, region) -> float:
+    def _earliest_arrival(self, c: CrossingRoute, obs: Observation, region) -> float:
         """Earliest time [s] anything on route c can reach the ego lane at the crossing."""
-        seen = shapely.contains_xy(region, c.samples_xy[:, 0], c.samples_xy[:, 1])
-        hidden = np.flatnonzero(~seen)
-        gap = c.s_other_m - c.samples_s[hidden[0]] if len(hidden) else math.inf
-        t = max(gap - c.ego_half_width_m, 0.0) / c.speed_limit_mps
+        hidden_s = first_hidden_s(c, region)
+        gap = math.inf if hidden_s is None else c.s_other_m - hidden_s
+        t = max(gap - self.ego_half_width_m, 0.0) / c.speed_limit_mps
         # Observed vehicles heading for the crossing, at constant speed.
         for a in obs.agents:
             s, d, heading = c.path.project_point(a.x_m, a.y_m, c.s_other_m)
             if abs(d) > c.half_width_m + 0.5 * a.width_m:
                 continue
-            if s > c.s_other_m + c.ego_half_width_m + 0.5 * a.length_m:
+            if s > c.s_other_m + self.ego_half_width_m + 0.5 * a.length_m:
                 continue  # already past the crossing
             if math.cos(a.yaw_rad - heading) < 0.5:
                 continue
-            dist = c.s_other_m - s - c.ego_half_width_m - 0.5 * a.length_m
+            dist = c.s_other_m - s - self.ego_half_width_m - 0.5 * a.length_m
             t = min(t, 0.0 if dist <= 0.0 else dist / max(a.v_mps, 0.1))
         return t
 

@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 import shapely
 
-from padai.planners.rsa import _lane_chains
+from padai.perception.hidden import lane_chains
 from padai.planners.soap_dynamics import Dynamics, reach_m
 from padai.world.geometry import points_in_convex
 from padai.world.road import Polyline, RoadMap
@@ -227,7 +227,7 @@ def build_tracks(road: RoadMap, scenario: Scenario, p: ShadowParams) -> tuple[Tr
     tracks = [Track('+'.join(road.ego_route), FORWARD, route, s, xy, s, ego_lane.width_m)]
     lo, hi = scenario.ego.lateral_offset_range_m
     reach_d = (lo - 0.5 * ego_lane.width_m, hi + 0.5 * ego_lane.width_m)
-    for chain in _lane_chains(road):
+    for chain in lane_chains(road):
         if list(chain) == list(road.ego_route):
             continue
         path = road.route(chain)
