@@ -440,12 +440,12 @@ def test_the_overtake_variant_collision_is_gone():
     assert record.outcome is Outcome.SUCCESS
 
 
-# --- Phantom vehicles in the hidden space (SafetyConfig.phantom_speed_mps) --------------------
+# --- Phantom vehicles in the hidden space (SafetyConfig.phantom_speed_factor) -----------------
 
-def _phantom_mechanism(speed_mps=16.0):
+def _phantom_mechanism(factor=1.15):
     from padai.decision.safety import SafetyConfig
 
-    return SafetyMechanism(ConstantVelocityPredictor(), SafetyConfig(phantom_speed_mps=speed_mps))
+    return SafetyMechanism(ConstantVelocityPredictor(), SafetyConfig(phantom_speed_factor=factor))
 
 
 def test_a_phantom_stands_where_the_side_road_goes_out_of_view():
@@ -455,7 +455,7 @@ def test_a_phantom_stands_where_the_side_road_goes_out_of_view():
 
     obs = Simulator(load_scenario('t_intersection')).reset('none', 0)
     (ph,) = _phantom_mechanism().phantoms(obs)
-    assert ph.agent_id == PHANTOM_ID and ph.v_mps == 16.0
+    assert ph.agent_id == PHANTOM_ID and ph.v_mps == pytest.approx(1.15 * 13.9)  # the side road's
     assert ph.x_m == pytest.approx(1.75) and ph.y_m < -5.5  # on the side road, past the corner
     assert ph.yaw_rad == pytest.approx(np.pi / 2)  # northbound, towards the ego lane
     import shapely
@@ -469,8 +469,8 @@ def test_a_phantom_stands_where_the_side_road_goes_out_of_view():
 @pytest.mark.parametrize('v_mps, safe', [(12.0, False), (3.0, True)])
 def test_a_hidden_side_road_limits_the_speed_into_the_junction(v_mps, safe):
     """8 m before the zone with the side road hidden 5 m below the ego lane and nobody seen: a
-    car could come out of the hidden part at 16 m/s, so only a speed the ego can still stop
-    from (at RSS's b_max) is safe; without phantoms there is nothing to check."""
+    car could come out of the hidden part at 1.15 x 13.9 m/s, so only a speed the ego can
+    still stop from (at RSS's b_max) is safe; without phantoms there is nothing to check."""
     from padai.decision.safety import PHANTOM_ID
 
     sc, obs = _junction(8.0 + 0.5 * 4.8 + 0.5 * 1.8, v_mps)

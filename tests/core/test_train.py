@@ -35,8 +35,8 @@ def test_ablation_switches_reach_the_env_config():
     reward = env_config(parse('--time-cost', '0.2', '--collision-reward', '-40')).reward
     assert reward.time_cost_per_s == 0.2 and reward.collision == -40.0
     assert reward.goal == default.reward.goal  # the terms not given keep their defaults
-    assert env_config(parse('--phantom-speed', '16')).safety.phantom_speed_mps == 16.0
-    assert default.safety.phantom_speed_mps == 0.0  # the paper's mechanism
+    assert env_config(parse('--phantoms', '1.15')).safety.phantom_speed_factor == 1.15
+    assert default.safety.phantom_speed_factor == 0.0  # the paper's mechanism
     ppo = ppo_config(parse('--num-envs', '4', '--lr', '1e-4', '--sync'))
     assert ppo.num_envs == 4 and ppo.learning_rate == 1e-4 and not ppo.async_envs
     assert ppo.num_steps == ppo_config(parse()).num_steps  # PPOConfig's default

@@ -42,13 +42,14 @@ class SafetyConfig:
     horizon_s: float = 1.0  # short-term prediction and check horizon [s]
     dt_s: float = 0.1  # check resolution [s]
     crossing_look_m: float = 60.0  # how far along its heading a crossing agent is followed [m]
-    phantom_speed_mps: float = 0.0
-    """Speed of the phantom vehicles [m/s]; 0: none (the paper's mechanism, observed agents
-    only). Else one phantom stands on every route that crosses the ego route, at its point
-    nearest the crossing (within `crossing_look_m`) that the ego cannot see, heading for the
-    crossing at this speed, and the mechanism checks against it as against an observed
-    crossing car, except that the ego may brake as hard as its RSS `brake_max_mps2` to stop
-    for one (it may not exist; `SafetyMechanism.phantoms`)."""
+    phantom_speed_factor: float = 0.0
+    """Phantom vehicles' speed as a multiple of their route's speed limit; 0: none (the
+    paper's mechanism, observed agents only). Else one phantom stands on every route that
+    crosses the ego route, at its point nearest the crossing (within `crossing_look_m`) that
+    the ego cannot see, heading for the crossing at that speed, and the mechanism checks
+    against it as against an observed crossing car, except that the ego may brake as hard as
+    its RSS `brake_max_mps2` to stop for one (it may not exist; `SafetyMechanism.phantoms`).
+    1.15 covers the scenarios' hidden cars (up to 15 m/s on 13.9 m/s roads)."""
 
 
 @dataclass(frozen=True)
@@ -149,13 +150,13 @@ class SafetyMechanism:
         self._phantoms: tuple[Observation, tuple[ObservedAgent, ...]] | None = None  # the last
 
     def phantoms(self, obs: Observation) -> tuple[ObservedAgent, ...]:
-        """The phantom vehicles of `obs` (none unless `phantom_speed_mps` > 0): on every route
-        that crosses the ego route (`padai.perception.hidden.crossing_routes`), a car at the
-        route's first sample upstream of the crossing, within `crossing_look_m`, outside the
-        visible region, heading along the route at `phantom_speed_mps`; none on a route seen
-        all that way."""
-        speed = self.config.phantom_speed_mps
-        if speed <= 0.0:
+        """The phantom vehicles of `obs` (none unless `phantom_speed_factor` > 0): on every
+        route that crosses the ego route (`padai.perception.hidden.crossing_routes`), a car at
+        the route's first sample upstream of the crossing, within `crossing_look_m`, outside
+        the visible region, heading along the route at `phantom_speed_factor` times its speed
+        limit; none on a route seen all that way."""
+        factor = self.config.phantom_speed_factor
+        if factor <= 0.0:
             return ()
         if self._phantoms is not None and self._phantoms[0] is obs:
             return self._phantoms[1]
@@ -172,6 +173,7 @@ class SafetyMechanism:
             if s is None:
                 continue
             (x, y), yaw = route.path.position(s), float(route.path.heading(s))
+            speed = factor * route.speed_limit_mps
             out.append(ObservedAgent(PHANTOM_ID - k, 'car', float(x), float(y), yaw, speed, 0.0,
                                      PHANTOM_LENGTH_M, PHANTOM_WIDTH_M,
                                      np.array([[obs.t_s, x, y, speed, yaw]]), 0.0))

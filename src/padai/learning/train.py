@@ -140,10 +140,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     field_option(p, '--collision-reward', dest='collision', metavar='REWARD', type=float,
                  owner='padai.decision.policy_io:RewardConfig.collision',
                  help='reward of a step that ends in a collision')
-    field_option(p, '--phantom-speed', dest='phantom_speed_mps', metavar='MPS', type=float,
-                 owner='padai.decision.safety:SafetyConfig.phantom_speed_mps',
-                 help='safety mechanism: phantom vehicles at this speed where a route that '
-                 'crosses the ego route is hidden, 0: none (the paper\'s mechanism)')
+    field_option(p, '--phantoms', dest='phantom_speed_factor', metavar='SPEED_FACTOR',
+                 type=float, owner='padai.decision.safety:SafetyConfig.phantom_speed_factor',
+                 help='safety mechanism: phantom vehicles where a route that crosses the ego '
+                 'route is hidden, at this multiple of its speed limit (1.15: up to 16 m/s on '
+                 "a 13.9 m/s road), 0: none (the paper's mechanism)")
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
                    help='behaviour-clone this teacher before PPO (known: overtake, soap: '
@@ -178,7 +179,7 @@ def env_config(args: argparse.Namespace):
     base = EnvConfig()
     obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
     reward = replace(base.reward, **given(args, 'time_cost_per_s', 'collision'))
-    safety = replace(base.safety, **given(args, 'phantom_speed_mps'))
+    safety = replace(base.safety, **given(args, 'phantom_speed_factor'))
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
     if args.sensor_ranges_m is not None:
         modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)

@@ -6,7 +6,7 @@ each, upstream of the crossing, nearest to it that the ego cannot see.
 
 RSA's phantom vehicles stand there (`padai.planners.rsa`), SOAP's shadows start from the same
 routes (`padai.planners.soap_shadows`), and the safety mechanism's phantoms, where it is asked
-for them (`SafetyConfig.phantom_speed_mps`), too.
+for them (`SafetyConfig.phantom_speed_factor`), too.
 """
 
 from __future__ import annotations
