@@ -45,11 +45,16 @@ class SafetyConfig:
     phantom_speed_factor: float = 0.0
     """Phantom vehicles' speed as a multiple of their route's speed limit; 0: none (the
     paper's mechanism, observed agents only). Else one phantom stands on every route that
-    crosses the ego route, at its point nearest the crossing (within `crossing_look_m`) that
+    crosses the ego route, at its point nearest the crossing (within `phantom_look_m`) that
     the ego cannot see, heading for the crossing at that speed, and the mechanism checks
     against it as against an observed crossing car, except that the ego may brake as hard as
     its RSS `brake_max_mps2` to stop for one (it may not exist; `SafetyMechanism.phantoms`).
     1.15 covers the scenarios' hidden cars (up to 15 m/s on 13.9 m/s roads)."""
+    phantom_look_m: float = 30.0
+    """How far upstream of a crossing a phantom may stand [m]: hidden space farther out (past
+    the sensor's range, say) holds none, since a car there is seen before it gets close.
+    Without this bound a short sensor would keep a phantom at its range's edge and the ego
+    waiting at the junction for good."""
 
 
 @dataclass(frozen=True)
@@ -152,7 +157,7 @@ class SafetyMechanism:
     def phantoms(self, obs: Observation) -> tuple[ObservedAgent, ...]:
         """The phantom vehicles of `obs` (none unless `phantom_speed_factor` > 0): on every
         route that crosses the ego route (`padai.perception.hidden.crossing_routes`), a car at
-        the route's first sample upstream of the crossing, within `crossing_look_m`, outside
+        the route's first sample upstream of the crossing, within `phantom_look_m`, outside
         the visible region, heading along the route at `phantom_speed_factor` times its speed
         limit; none on a route seen all that way."""
         factor = self.config.phantom_speed_factor
@@ -165,7 +170,7 @@ class SafetyMechanism:
             routes = self._routes[obs.road] = tuple(
                 dataclasses.replace(r, samples_s=r.samples_s[near], samples_xy=r.samples_xy[near])
                 for r in crossing_routes(obs.road, PHANTOM_SAMPLE_M)
-                for near in [r.samples_s >= r.s_other_m - self.config.crossing_look_m])
+                for near in [r.samples_s >= r.s_other_m - self.config.phantom_look_m])
         region = shapely.Polygon(obs.visible_region)
         out = []
         for k, route in enumerate(routes):
