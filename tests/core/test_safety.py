@@ -485,3 +485,23 @@ def test_a_hidden_side_road_limits_the_speed_into_the_junction(v_mps, safe):
         prim.trajectory(), obs, sc.ego.length_m, sc.ego.width_m).safe
     (zone,) = _phantom_mechanism().conflict_zones(obs, sc.ego.length_m, sc.ego.width_m)
     assert zone.agent_id == PHANTOM_ID and zone.enter_s_m > obs.ego.s_m  # the response sees it
+
+
+def test_a_policy_trained_with_phantoms_plans_with_them(tmp_path):
+    """The checkpoint's env settings carry the option to the Pad-AI planner's mechanism."""
+    from dataclasses import replace
+
+    from padai.decision.policy_io import EnvConfig
+    from padai.decision.safety import SafetyConfig
+    from padai.model.checkpoint import initial_checkpoint
+    from padai.planners import PadaiPlanner
+
+    env = replace(EnvConfig(scenario='t_intersection'),
+                  safety=SafetyConfig(phantom_speed_factor=1.15))
+    planner = PadaiPlanner(str(initial_checkpoint(tmp_path / 'p.pt', env)), backend='torch')
+    assert planner.mechanism.config.phantom_speed_factor == 1.15
+    sim = Simulator(load_scenario('t_intersection'))
+    planner.reset(sim.scenario)
+    obs = sim.reset('none', 0)
+    sim.step(planner.plan(obs))
+    assert len(planner.mechanism.phantoms(obs)) == 1
