@@ -210,8 +210,9 @@ class SafetyMechanism:
         # The ego is in its correct lane while within its own lane's half width.
         half_lane = _half_lane_m(obs)
         best = SafetyVerdict(True)
-        for pred in preds:
-            params = self.phantom_params if pred.agent_id <= PHANTOM_ID else self.params
+        n_observed = len(preds) - len(phantoms)  # the phantoms come last
+        for i, pred in enumerate(preds):
+            params = self.params if i < n_observed else self.phantom_params
             verdict = self._check_agent(ego, taus, pred, path, obs.ego, half_lane, params)
             if not verdict.safe:
                 return verdict
