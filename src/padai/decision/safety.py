@@ -195,7 +195,8 @@ class SafetyMechanism:
         path = obs.road.route_path
         preds = (self.predictor.predict(obs.agents, obs.t_s, cfg.horizon_s, cfg.dt_s,
                                         observation=obs) if obs.agents else [])
-        preds += _CONSTANT_VELOCITY.predict(phantoms, obs.t_s, cfg.horizon_s, cfg.dt_s)
+        if phantoms:
+            preds += _CONSTANT_VELOCITY.predict(phantoms, obs.t_s, cfg.horizon_s, cfg.dt_s)
         taus = preds[0].t_s
         taus = taus[taus <= traj.t_s[-1] + 1e-9]
         ego = []
