@@ -4,9 +4,9 @@ each, upstream of the crossing, nearest to it that the ego cannot see.
     routes = crossing_routes(road)                      # once per road
     s = first_hidden_s(routes[0], shapely.Polygon(obs.visible_region))
 
-RSA's phantom vehicles stand there (`padai.planners.rsa`), SOAP's shadows start from the same
-routes (`padai.planners.soap_shadows`), and the safety mechanism's phantoms, where it is asked
-for them (`SafetyConfig.phantom_speed_factor`), too.
+RSA's phantom vehicles stand there (`padai.planners.rsa`), and the safety mechanism's
+phantoms, where it is asked for them (`SafetyConfig.phantom_speed_factor`); SOAP's shadow
+tracks are built over the same lane chains (`lane_chains`, `padai.planners.soap_shadows`).
 """
 
 from __future__ import annotations
