@@ -505,3 +505,54 @@ def test_a_policy_trained_with_phantoms_plans_with_them(tmp_path):
     obs = sim.reset('none', 0)
     sim.step(planner.plan(obs))
     assert len(planner.mechanism.phantoms(obs)) == 1
+
+
+# --- Phantoms with memory (SafetyConfig.phantom_memory: SOAP's shadows) ----------------------
+
+def _memory_mechanism():
+    from padai.decision.safety import SafetyConfig
+
+    return SafetyMechanism(ConstantVelocityPredictor(),
+                           SafetyConfig(phantom_speed_factor=1.15, phantom_memory=True))
+
+
+def test_a_phantom_with_memory_is_hidden_whole_at_the_edge_of_the_view():
+    import shapely
+
+    from padai.decision.safety import PHANTOM_LENGTH_M
+
+    obs = Simulator(load_scenario('t_intersection')).reset('none', 0)
+    (ph,) = _memory_mechanism().phantoms(obs)
+    assert ph.v_mps == pytest.approx(1.15 * 13.9)  # the side road, hidden far out: any speed
+    assert ph.x_m == pytest.approx(1.75) and ph.yaw_rad == pytest.approx(np.pi / 2)
+    region = shapely.Polygon(obs.visible_region)
+    front = ph.y_m + 0.5 * PHANTOM_LENGTH_M  # at the first seen lane sample (0.5 m apart)
+    assert shapely.contains_xy(region, ph.x_m, front)
+    assert not shapely.contains_xy(region, ph.x_m, front - 0.5)  # the body hidden but for that
+    (memoryless,) = _phantom_mechanism().phantoms(obs)
+    assert ph.y_m < memoryless.y_m - 0.5  # its centre further back than the memoryless one
+
+
+def test_hidden_space_seen_empty_stays_empty_until_a_car_could_have_got_there():
+    """Everything within the sensor's 80 m seen at t = 0 and the corner hidden again from 0.1 s
+    on: no phantom with memory until a car from beyond the range (37 m up the side road) could
+    be within 30 m of the crossing, one at once without; a new episode (reset, or an earlier
+    time) forgets what was seen."""
+    from dataclasses import replace
+
+    obs = Simulator(load_scenario('t_intersection')).reset('none', 0)
+    everything = np.array([[-500.0, -500.0], [500.0, -500.0], [500.0, 500.0], [-500.0, 500.0]])
+    seen = replace(obs, visible_region=everything)
+    memory = _memory_mechanism()
+    assert memory.phantoms(seen) == ()
+    assert memory.phantoms(replace(obs, t_s=0.1)) == ()  # 1.6 m on from the range's edge
+    (late,) = memory.phantoms(replace(obs, t_s=1.0))  # 16 m on: within 30 m of the crossing
+    assert late.v_mps == pytest.approx(1.15 * 13.9)
+    assert late.y_m + 2.25 == pytest.approx(-37.3 + 16.0, abs=2.0)  # its front
+    assert len(_phantom_mechanism().phantoms(replace(obs, t_s=0.1))) == 1
+    memory.reset()
+    assert len(memory.phantoms(replace(obs, t_s=0.1))) == 1
+    fresh = _memory_mechanism()
+    fresh.phantoms(seen)
+    fresh.phantoms(replace(obs, t_s=0.1))
+    assert len(fresh.phantoms(replace(obs, t_s=0.0))) == 1  # time went back: a new episode

@@ -12,8 +12,8 @@ from padai.planners.soap import SoapParams, SoapPlanner
 from padai.planners.soap_checks import (Car, Conflict, crossing_ok, Ego, GameParams, Hidden,
                                         leader_ok, Overtake, shadow_stop_ok, shield_ok,
                                         shield_time_s)
-from padai.planners.soap_dynamics import Dynamics, reach_m
-from padai.planners.soap_shadows import (build_tracks, CROSSING, FORWARD, grow, hidden_points,
+from padai.world.double_integrator import Dynamics, reach_m
+from padai.perception.shadows import (build_tracks, CROSSING, FORWARD, grow, hidden_points,
                                          ONCOMING, rescan, Shadow, ShadowParams, ShadowState,
                                          speed_bound_mps, step_shadows)
 from padai.sim.simulator import Simulator

@@ -7,7 +7,7 @@ from padai.evaluation.rollout import run_episode
 from padai.planners import make_planner, PLANNERS, soap_batch
 from padai.planners.soap import _Node, SoapPlanner
 from padai.planners.soap_checks import Car, Ego, GameParams, leader_ok, Overtake, shield_ok
-from padai.planners.soap_dynamics import brake_travel_m, Dynamics, reach_m, stop_distance_m
+from padai.world.double_integrator import brake_travel_m, Dynamics, reach_m, stop_distance_m
 from padai.planners.soap_fast import SoapFastPlanner
 from padai.planners.soap_game import is_safe, snapshot, track_agents
 from padai.sim.simulator import Simulator

@@ -37,6 +37,8 @@ def test_ablation_switches_reach_the_env_config():
     assert reward.goal == default.reward.goal  # the terms not given keep their defaults
     assert env_config(parse('--phantoms', '1.15')).safety.phantom_speed_factor == 1.15
     assert default.safety.phantom_speed_factor == 0.0  # the paper's mechanism
+    memory = env_config(parse('--phantoms', '1.15', '--phantom-memory')).safety
+    assert memory.phantom_memory and not default.safety.phantom_memory
     ppo = ppo_config(parse('--num-envs', '4', '--lr', '1e-4', '--sync'))
     assert ppo.num_envs == 4 and ppo.learning_rate == 1e-4 and not ppo.async_envs
     assert ppo.num_steps == ppo_config(parse()).num_steps  # PPOConfig's default

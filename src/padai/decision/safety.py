@@ -28,8 +28,12 @@ from padai.decision.primitives import Primitive
 from padai.decision.rss import Body, check_crossing, check_pair, rss_preset, RssParams
 from padai.decision.trajectory import clearing_trajectory, stopping_trajectory, Trajectory
 from padai.perception.hidden import crossing_routes, first_hidden_s
+from padai.perception.shadows import (build_tracks, CROSSING, hidden_points, ShadowParams,
+                                      ShadowState, step_shadows, Track)
 from padai.prediction.predictor import ConstantVelocityPredictor, Prediction, Predictor
 from padai.types import EgoState, Observation, ObservedAgent
+from padai.world.double_integrator import Dynamics
+from padai.world.geometry import box_corners_one
 from padai.world.road import Polyline
 from padai.world.scenario import EgoSpec, VehicleLimits
 
@@ -55,6 +59,13 @@ class SafetyConfig:
     the sensor's range, say) holds none, since a car there is seen before it gets close.
     Without this bound a short sensor would keep a phantom at its range's edge and the ego
     waiting at the junction for good."""
+    phantom_memory: bool = False
+    """With phantoms: track the hidden space over the episode as SOAP does
+    (`padai.perception.shadows`: hidden space seen empty stays empty until a car could have
+    driven into it, at most at the phantom speed, accelerating at RSS's `accel_max_mps2`) and
+    put a phantom at the downstream end of every shadow on a crossing route that reaches within
+    `phantom_look_m` of the crossing, at that shadow's speed bound, instead of one at every
+    route's first hidden point. False: memoryless phantoms, as RSA's."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +148,8 @@ CLEAR_BUFFER_S = 0.5  # a zone is cleared only when the ego leaves it this long 
 PHANTOM_LENGTH_M = 4.5  # the body of a phantom vehicle [m]
 PHANTOM_WIDTH_M = 1.8
 PHANTOM_SAMPLE_M = 1.0  # spacing of the visibility samples along a crossing route [m]
-PHANTOM_ID = -1  # the phantom of crossing route k has agent id PHANTOM_ID - k
+PHANTOM_ID = -1  # phantom k (in the order of `SafetyMechanism.phantoms`) has id PHANTOM_ID - k
+SHADOWS = ShadowParams()  # how the phantoms' shadows are sampled (phantom_memory)
 
 
 class SafetyMechanism:
@@ -153,6 +165,15 @@ class SafetyMechanism:
                                                   brake_min_mps2=self.params.brake_max_mps2)
         self._routes: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # by road
         self._phantoms: tuple[Observation, tuple[ObservedAgent, ...]] | None = None  # the last
+        self._tracks: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # by road
+        # phantom_memory: the road and the hidden space on it so far
+        self._shadows: tuple[object, ShadowState] | None = None
+
+    def reset(self) -> None:
+        """Forget the hidden space tracked so far (`phantom_memory`): a new episode. A
+        mechanism also starts afresh by itself when it is shown an earlier time or another
+        road than the last."""
+        self._phantoms = self._shadows = None
 
     def phantoms(self, obs: Observation) -> tuple[ObservedAgent, ...]:
         """The phantom vehicles of `obs` (none unless `phantom_speed_factor` > 0): on every
@@ -164,6 +185,9 @@ class SafetyMechanism:
         if factor <= 0.0:
             return ()
         if self._phantoms is not None and self._phantoms[0] is obs:
+            return self._phantoms[1]
+        if self.config.phantom_memory:
+            self._phantoms = (obs, self._shadow_phantoms(obs))
             return self._phantoms[1]
         routes = self._routes.get(obs.road)
         if routes is None:
@@ -184,6 +208,59 @@ class SafetyMechanism:
                                      np.array([[obs.t_s, x, y, speed, yaw]]), 0.0))
         self._phantoms = (obs, tuple(out))
         return self._phantoms[1]
+
+    def _shadow_tracks(self, obs: Observation) -> tuple[tuple[Track, ...], Dynamics]:
+        """The crossing tracks of obs's road and the phantoms' dynamics on them."""
+        made = self._tracks.get(obs.road)
+        if made is None:
+            tracks = tuple(t for t in build_tracks(obs.road, obs.scenario, SHADOWS)
+                           if t.kind == CROSSING)
+            limit = max((obs.road.lanes[t.name.split('+')[0]].speed_limit_mps for t in tracks),
+                        default=0.0)
+            dyn = Dynamics(self.config.phantom_speed_factor * limit, self.params.accel_max_mps2,
+                           self.params.brake_max_mps2)
+            made = self._tracks[obs.road] = (tracks, dyn)
+        return made
+
+    def _shadow_phantoms(self, obs: Observation) -> tuple[ObservedAgent, ...]:
+        """`phantoms` with `phantom_memory`: the shadows grown to obs.t_s and re-scanned with
+        what obs sees (once per time), a phantom at the downstream end of each that matters."""
+        tracks, dyn = self._shadow_tracks(obs)
+        road, state = self._shadows or (None, None)
+        if (road is not obs.road or state is None
+                or (state.t_s is not None and obs.t_s < state.t_s - 1e-9)):
+            state = ShadowState(None, tuple(() for _ in tracks))
+        if state.t_s is None or obs.t_s > state.t_s + 1e-9:
+            region = shapely.Polygon(obs.visible_region)
+            shapely.prepare(region)
+            boxes = np.array([box_corners_one(a.x_m + a.v_mps * a.time_since_seen_s
+                                              * math.cos(a.yaw_rad),
+                                              a.y_m + a.v_mps * a.time_since_seen_s
+                                              * math.sin(a.yaw_rad),
+                                              a.yaw_rad, a.length_m, a.width_m)
+                              for a in obs.agents]).reshape(-1, 4, 2)
+            range_m = obs.scenario.sensor.range_m
+
+            def hidden(xy: np.ndarray) -> np.ndarray:
+                return hidden_points(xy, region, obs.sensor_xy, range_m, boxes, SHADOWS)
+            state = step_shadows(tracks, state, obs.t_s, obs.ego.s_m, hidden, dyn, SHADOWS)
+        self._shadows = (obs.road, state)
+        look = self.config.phantom_look_m
+        out = []
+        for track, shadows in zip(tracks, state.shadows):
+            near_end = track.s_conflict_m + 0.5 * (track.conflict_width_m + PHANTOM_LENGTH_M)
+            for sh in shadows:
+                if sh.s_out_m < track.s_conflict_m - look or sh.s_in_m > near_end:
+                    continue
+                # A hidden car is hidden whole (the simulator sees a car any part of which is
+                # in view): its front is at s_out at most.
+                s = min(max(sh.s_out_m - 0.5 * PHANTOM_LENGTH_M, sh.s_in_m), track.path.length)
+                (x, y), yaw = track.path.position(s), float(track.path.heading(s))
+                out.append(ObservedAgent(PHANTOM_ID - len(out), 'car', float(x), float(y), yaw,
+                                         sh.v_bound_mps, 0.0, PHANTOM_LENGTH_M, PHANTOM_WIDTH_M,
+                                         np.array([[obs.t_s, x, y, sh.v_bound_mps, yaw]]),
+                                         0.0))
+        return tuple(out)
 
     def check(self, traj: Trajectory, obs: Observation, ego_length_m: float,
               ego_width_m: float) -> SafetyVerdict:

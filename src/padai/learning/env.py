@@ -185,6 +185,8 @@ class PadaiEnv(gym.Env):
         if len(world.sims) > 1:
             self.sim = world.sims[int(self.np_random.integers(len(world.sims)))]
         self.episode_count += 1
+        if self.mechanism is not None:
+            self.mechanism.reset()
         self._obs = self.sim.reset(mode, sim_seed, arrival_bias=bias)
         return self._observe(), {'mode': mode, 'sim_seed': sim_seed, 'arrival_bias': bias,
                                  'scenario': world.scenario.name}

@@ -288,13 +288,17 @@ def evaluate_teacher(config: EnvConfig, teacher: str, episodes: int, seed: int
                      ) -> dict[str, float | None]:
     """The clean teacher on `padai eval`'s episodes (`evaluate.episode_jobs`: the same modes and
     simulator seeds), driven through PadaiEnv: success, collision and timeout rates and the
-    mean speed of the successful episodes (`rollout.mean_speed`, as `padai eval`)."""
+    mean speed of the successful episodes (`rollout.mean_speed`, as `padai eval`). A teacher
+    that caps its speed by the safety mechanism (`SoapTeacher`) uses the environment's, with
+    `config.safety`."""
     from padai.evaluation.evaluate import episode_jobs
     from padai.evaluation.rollout import mean_speed
 
     if teacher not in TEACHERS:
         raise ValueError(f'teacher: unknown {teacher!r} (known: {", ".join(TEACHERS)})')
     env, policy = PadaiEnv(config), TEACHERS[teacher]()
+    if env.mechanism is not None and hasattr(policy, 'mechanism'):
+        policy.mechanism = env.mechanism  # its cap agrees with the check that runs it
     outcomes, speeds = [], []
     for _, mode, sim_seed in episode_jobs(env.scenario.mode_names, episodes, seed):
         env.reset(options={'mode': mode, 'sim_seed': sim_seed})

@@ -145,6 +145,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                  help='safety mechanism: phantom vehicles where a route that crosses the ego '
                  'route is hidden, at this multiple of its speed limit (1.15: up to 16 m/s on '
                  "a 13.9 m/s road), 0: none (the paper's mechanism)")
+    field_option(p, '--phantom-memory', action='store_const', const=True,
+                 owner='padai.decision.safety:SafetyConfig.phantom_memory',
+                 help="with --phantoms: track the hidden space over the episode (SOAP's "
+                 'shadows) and put phantoms only where a car could still be')
     t = p.add_argument_group('kick-start from a scripted teacher (padai.learning.teacher)')
     t.add_argument('--teacher', default=None,
                    help='behaviour-clone this teacher before PPO (known: overtake, soap: '
@@ -179,7 +183,7 @@ def env_config(args: argparse.Namespace):
     base = EnvConfig()
     obs = replace(base.observation, **given(args, 'representation', 'use_visible_region'))
     reward = replace(base.reward, **given(args, 'time_cost_per_s', 'collision'))
-    safety = replace(base.safety, **given(args, 'phantom_speed_factor'))
+    safety = replace(base.safety, **given(args, 'phantom_speed_factor', 'phantom_memory'))
     modes = {} if args.modes is None else {'modes': tuple(args.modes)}
     if args.sensor_ranges_m is not None:
         modes['sensor_ranges_m'] = tuple(args.sensor_ranges_m)

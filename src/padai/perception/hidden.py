@@ -6,7 +6,7 @@ each, upstream of the crossing, nearest to it that the ego cannot see.
 
 RSA's phantom vehicles stand there (`padai.planners.rsa`), and the safety mechanism's
 phantoms, where it is asked for them (`SafetyConfig.phantom_speed_factor`); SOAP's shadow
-tracks are built over the same lane chains (`lane_chains`, `padai.planners.soap_shadows`).
+tracks are built over the same lane chains (`lane_chains`, `padai.perception.shadows`).
 """
 
 from __future__ import annotations

@@ -153,6 +153,8 @@ class PadaiPlanner:
                           f'{scenario.name}', stacklevel=2)
         self.decisions = []
         self.runner = self.last_input = None
+        if self.mechanism is not None:
+            self.mechanism.reset()
         self._history.clear()
         self._end = None
         n_steps = max(1, int(round(self.config.t_exec_s / scenario.dt_s)))

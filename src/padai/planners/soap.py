@@ -22,9 +22,9 @@ from padai.perception.sensor import sensor_origin
 from padai.perception.visibility import occluder_edges, visible_region
 from padai.planners.lateral import LateralMove
 from padai.planners.soap_checks import crossing_ok, GameParams
-from padai.planners.soap_dynamics import Dynamics, reach_m, stop_distance_m
+from padai.world.double_integrator import Dynamics, reach_m, stop_distance_m
 from padai.planners.soap_game import GameWorld, is_safe, Snapshot, snapshot, track_agents, Tracked
-from padai.planners.soap_shadows import (hidden_points, ONCOMING, ShadowParams, ShadowState,
+from padai.perception.shadows import (hidden_points, ONCOMING, ShadowParams, ShadowState,
                                          step_shadows)
 from padai.types import Observation
 from padai.world.geometry import ccw

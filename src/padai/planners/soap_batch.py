@@ -1,10 +1,10 @@
 """SOAP's `is_safe` for many ego states at one time, in numpy (the `soap_fast` variant).
 
-Each function mirrors its scalar twin in `soap_dynamics`, `soap_checks` or `soap_game`
-operation by operation, so that every comparison sees the same floats and the fast planner makes
-the faithful one's decisions: squares are taken as Python's `x ** 2` (C `pow`, which rounds
-differently from numpy's `x * x` in about one case in 2,000), everything else is the same IEEE
-arithmetic in the same order. `tests/core/test_soap_fast.py` holds each against its twin.
+Each function mirrors its scalar twin in `padai.world.double_integrator`, `soap_checks` or
+`soap_game` operation by operation, so that every comparison sees the same floats and the fast
+planner makes the faithful one's decisions: squares are taken as Python's `x ** 2` (C `pow`, which
+rounds differently from numpy's `x * x` in about one case in 2,000), everything else is the same
+IEEE arithmetic in the same order. `tests/core/test_soap_fast.py` holds each against its twin.
 Arrays are [C] (one entry per ego state); the time of the states is one scalar.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 from padai.decision.rss import respond_then_brake_distance_m
 from padai.planners import soap_checks
 from padai.planners.soap_checks import Car, crossing_ok, Ego, GameParams, Hidden
-from padai.planners.soap_dynamics import Dynamics
+from padai.world.double_integrator import Dynamics
 from padai.planners.soap_game import GameWorld, Snapshot
 
 
@@ -28,7 +28,7 @@ def _pow2(x) -> np.ndarray:
 
 
 def reach_m(v_mps: float, t_s: np.ndarray, dyn: Dynamics) -> np.ndarray:
-    """`soap_dynamics.reach_m` over times t_s [C] [m]."""
+    """`double_integrator.reach_m` over times t_s [C] [m]."""
     v = min(max(v_mps, 0.0), dyn.v_max_mps)
     t_acc = np.minimum(t_s, (dyn.v_max_mps - v) / dyn.a_acc_mps2)
     r = v * t_acc + 0.5 * dyn.a_acc_mps2 * t_acc * t_acc + dyn.v_max_mps * (t_s - t_acc)
@@ -36,14 +36,14 @@ def reach_m(v_mps: float, t_s: np.ndarray, dyn: Dynamics) -> np.ndarray:
 
 
 def brake_travel_m(v_mps: float, t_s: np.ndarray, dyn: Dynamics) -> np.ndarray:
-    """`soap_dynamics.brake_travel_m` over times t_s [C] [m]."""
+    """`double_integrator.brake_travel_m` over times t_s [C] [m]."""
     v = max(v_mps, 0.0)
     t_b = np.minimum(t_s, v / dyn.a_dec_mps2)
     return np.where(t_s <= 0.0, 0.0, v * t_b - 0.5 * dyn.a_dec_mps2 * t_b * t_b)
 
 
 def stop_distance_m(v_mps: np.ndarray, dyn: Dynamics) -> np.ndarray:
-    """`soap_dynamics.stop_distance_m` over speeds [C] [m]."""
+    """`double_integrator.stop_distance_m` over speeds [C] [m]."""
     return _pow2(np.maximum(v_mps, 0.0)) / (2.0 * dyn.a_dec_mps2)
 
 

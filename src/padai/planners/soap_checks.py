@@ -1,10 +1,10 @@
 """SOAP's closed-form safety checks: does the ego win the zero-sum game from a state?
 
 The pursuer is one car anywhere in the shadows (or a tracked car); every player is a 1-D double
-integrator (`soap_dynamics`). Times are absolute [s]: `t_sense_s` is when the shadows and the
-tracks were sensed, `t_s` when the ego is at the state checked. Positions of the ego are its
-centre's arc length along its route [m]; positions of others are along their own lane, in their
-direction of travel, unless said otherwise.
+integrator (`padai.world.double_integrator`). Times are absolute [s]: `t_sense_s` is when the
+shadows and the tracks were sensed, `t_s` when the ego is at the state checked. Positions of the
+ego are its centre's arc length along its route [m]; positions of others are along their own lane,
+in their direction of travel, unless said otherwise.
 
 - Own lane: stopping is the invariant. The nearest forward shadow counts as a stopped car; a
   tracked leader may brake during its reachable tube (at most `tube_s` after its constant-speed
@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 from padai.decision.rss import respond_then_brake_distance_m
-from padai.planners.soap_dynamics import (brake_travel_m, cover_s, Dynamics, reach_m,
+from padai.world.double_integrator import (brake_travel_m, cover_s, Dynamics, reach_m,
                                           speed_after_m, stop_distance_m)
 
 

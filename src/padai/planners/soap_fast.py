@@ -20,7 +20,7 @@ import numpy as np
 from padai.planners import soap_batch
 from padai.planners.soap import _Node, SoapPlanner
 from padai.planners.soap_game import Snapshot, Tracked
-from padai.planners.soap_shadows import scan_shadows, ShadowState, window
+from padai.perception.shadows import scan_shadows, ShadowState, window
 
 
 class SoapFastPlanner(SoapPlanner):

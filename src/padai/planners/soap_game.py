@@ -15,8 +15,8 @@ import numpy as np
 
 from padai.planners.soap_checks import (Car, Conflict, crossing_ok, Ego, GameParams, Hidden,
                                         leader_ok, Overtake, shadow_stop_ok, shield_ok)
-from padai.planners.soap_dynamics import Dynamics
-from padai.planners.soap_shadows import (build_tracks, CROSSING, FORWARD, ONCOMING, ShadowParams,
+from padai.world.double_integrator import Dynamics
+from padai.perception.shadows import (build_tracks, CROSSING, FORWARD, ONCOMING, ShadowParams,
                                          ShadowState, Track)
 from padai.types import Observation
 from padai.world.geometry import box_corners_one

@@ -1,7 +1,8 @@
-"""SOAP's players: 1-D double integrators along their lanes (Zhang & Fisac, RSS 2021).
+"""1-D double integrators along lanes: SOAP's players (Zhang & Fisac, RSS 2021).
 
-Every agent of the game, the ego included, has a in [-a_dec, a_acc] and v in [0, v_max]. These
-closed forms are what the shadows grow by and what the safety checks compare.
+Every agent of SOAP's game, the ego included, has a in [-a_dec, a_acc] and v in [0, v_max]. These
+closed forms are what the shadows grow by (`padai.perception.shadows`) and what SOAP's safety
+checks compare (`padai.planners.soap_checks`).
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ import numpy as np
 import shapely
 
 from padai.perception.hidden import lane_chains
-from padai.planners.soap_dynamics import Dynamics, reach_m
+from padai.world.double_integrator import Dynamics, reach_m
 from padai.world.geometry import points_in_convex
 from padai.world.road import Polyline, RoadMap
 from padai.world.scenario import Scenario
