@@ -32,6 +32,9 @@ VARIANTS = {
          '[[4.0, -60.0], [60.0, -60.0], [60.0, -4.0], [4.0, -4.0]]'),
         ('        desired_speed_mps: [8.0, 15.0]\n', '        desired_speed_mps: [11.0, 16.0]\n'),
     ]),
+    't_intersection_short_sensor': ('t_intersection', 'a 35 m sensor range (80 m)', [
+        ('  range_m: 80.0\n', '  range_m: 35.0\n'),
+    ]),
     't_intersection_fast_road': ('t_intersection', 'a 16.7 m/s speed limit on the main road '
                                  '(13.9), the ego entering at 12-14 m/s (9-11)', [
         ('    width_m: 3.5\n    speed_limit_mps: 13.9\n  - id: main_w\n',
@@ -87,6 +90,9 @@ VALIDATION = {
     ]),
     't_intersection_sensor_45': ('t_intersection', 'a 45 m sensor range (80 m), for validation', [
         ('  range_m: 80.0\n', '  range_m: 45.0\n'),
+    ]),
+    't_intersection_sensor_38': ('t_intersection', 'a 38 m sensor range (80 m), for validation', [
+        ('  range_m: 80.0\n', '  range_m: 38.0\n'),
     ]),
     'crossroad_closer_faster': ('crossroad', 'buildings 1 m closer to both roads and crossing '
                                 'cars at 10-16 m/s (8-15), for validation', [
