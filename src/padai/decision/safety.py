@@ -34,7 +34,7 @@ from padai.prediction.predictor import ConstantVelocityPredictor, Prediction, Pr
 from padai.types import EgoState, Observation, ObservedAgent
 from padai.world.double_integrator import Dynamics
 from padai.world.geometry import box_corners_one
-from padai.world.road import Polyline
+from padai.world.road import Polyline, RoadMap
 from padai.world.scenario import EgoSpec, VehicleLimits
 
 
@@ -167,7 +167,7 @@ class SafetyMechanism:
         self._phantoms: tuple[Observation, tuple[ObservedAgent, ...]] | None = None  # the last
         self._tracks: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # by road
         # phantom_memory: the road and the hidden space on it so far
-        self._shadows: tuple[object, ShadowState] | None = None
+        self._shadows: tuple[RoadMap, ShadowState] | None = None
 
     def reset(self) -> None:
         """Forget the hidden space tracked so far (`phantom_memory`): a new episode. A
