@@ -71,8 +71,8 @@ def main() -> None:
         seen = []
         decide = planner._decide
 
-        def keep(obs):
-            decide(obs)
+        def keep(obs, *proposal):
+            decide(obs, *proposal)
             seen.append({k: v[None] for k, v in planner.last_input.items()})
         planner._decide = keep
         run_one(sim, planner, *episode_jobs(sc.mode_names, 1, 0)[0])

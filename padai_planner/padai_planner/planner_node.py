@@ -42,9 +42,9 @@ from padai.types import EgoState, Observation
 from padai_msgs import msg as pm
 from padai_ros import qos, topics
 from padai_ros.cdr import trajectory_cdr
-from padai_ros.convert import (ego_state_from_msg, line_strips, observed_agents_from_msg,
-                               path_msg, predictions_from_msg, seconds, stamp, stop_trajectory,
-                               visible_region_from_msg)
+from padai_ros.convert import (ego_state_from_msg, line_strips, nanoseconds,
+                               observed_agents_from_msg, path_msg, predictions_from_msg, seconds,
+                               stamp, stop_trajectory, visible_region_from_msg)
 from padai_ros.node import (declare_parameters, param, scenario_and_road, spin_node, StepInputs,
                             subscribe_steps)
 
@@ -69,6 +69,10 @@ class PlannerParams:
 
 STOP_FIELDS = {'target_speed_mps': 0.0, 'target_lateral_offset_m': 0.0, 'num_candidates': 0,
                'rss_verdict': pm.Decision.NOT_CHECKED, 'risky': True, 'trigger': ''}
+
+
+# The inputs of a step that its decision needs before the predictions (`start_early`).
+EARLY_INPUTS = ('ego', 'region', 'agents', 'status')
 
 
 VERDICTS = {None: pm.Decision.NOT_CHECKED, True: pm.Decision.SAFE, False: pm.Decision.UNSAFE}
@@ -105,6 +109,9 @@ class PlannerNode(Node):
         # The newest stamp of each input but the ego state and status [ns] (-1: none yet).
         self.newest_ns = {name: -1 for name in inputs if name not in ('ego', 'status')}
         self.scenario = None
+        self.reset_by = None  # the episode status the planner was last reset at
+        self.early: tuple | None = None  # `start_early`'s (stamp, messages, observation)
+        self.started_early = 0  # steps planned on the observation made before their predictions
         if self.p.scenario:  # before any topic exists: a stack that sees them sees a loaded model
             self.make(self.p.scenario)
         self.pub_traj = self.create_publisher(pm.Trajectory, topics.TRAJECTORY, qos.STEP)
@@ -138,42 +145,79 @@ class PlannerNode(Node):
         return self.planners[scenario_name]
 
     def note_arrival(self, name: str, ns: int, msg) -> None:
-        """What the stale-input check needs: the newest ego state and input stamps."""
+        """What the stale-input check needs: the newest ego state and input stamps. With
+        predictions from the prediction node, a step whose other inputs are all in is started
+        on now (`start_early`), while the predictions are still being made."""
         if name == 'ego':
             if self.newest_ego is not None and ns < self.newest_ego[0]:  # a new episode
                 self.newest_ns = dict.fromkeys(self.newest_ns, -1)
             self.newest_ego = (ns, time.monotonic(), msg)
         elif name in self.newest_ns:
             self.newest_ns[name] = max(ns, self.newest_ns[name])
+        if self.given is not None and name != 'predictions' and ns > self.inputs.done_ns:
+            got = {**self.inputs.held(ns), name: msg}
+            if 'predictions' not in got and all(n in got for n in EARLY_INPUTS):
+                self.start_early(ns, got)
 
-    def plan(self, got: dict) -> None:
-        t0 = time.perf_counter()
+    def start_early(self, ns: int, got: dict) -> None:
+        """The observation of a step and the policy's proposal on it (`PadaiPlanner.propose`:
+        observation, policy call, primitive), before its predictions arrive; `plan` then only
+        checks the proposal. Anything that fails here is left to `plan`, which redoes the step
+        from its messages and reports the failure as it always does."""
+        try:
+            step = self.observation(got)
+            self.early = (ns, [got[n] for n in EARLY_INPUTS], step)
+            if step is not None:
+                self.planner.propose(step[0])
+        except Exception:  # noqa: BLE001 (plan, on the same messages, raises it again)
+            self.early = None
+
+    def observation(self, got: dict) -> tuple[Observation, float] | None:
+        """The planner's observation of a step (and its time [s]), the planner made and reset
+        for a new episode, from the step's ego state, region, agents and status; None when the
+        episode is over."""
         status = got['status']
         if status.outcome != pm.EpisodeStatus.RUNNING:
-            return  # the episode is over: nothing to drive
+            return None  # the episode is over: nothing to drive
         scenario, road = scenario_and_road(status.scenario)
-        if status.step == 0 or self.planner is None or status.scenario != self.scenario:
+        if ((status.step == 0 and status is not self.reset_by) or self.planner is None
+                or status.scenario != self.scenario):
             self.planner = self.make(status.scenario)
             self.scenario = status.scenario
             self.planner.reset(scenario)
+            self.reset_by = status
         t = seconds(status.header.stamp)
         agents = observed_agents_from_msg(got['agents'])
         origin, _, polygon = visible_region_from_msg(got['region'])
         ego = ego_state_from_msg(got['ego'])
+        return Observation(t, ego, origin, polygon, agents, road, scenario), t
+
+    def plan(self, got: dict) -> None:
+        t0 = time.perf_counter()
+        early, self.early = self.early, None
+        ns = nanoseconds(got['ego'].header.stamp)
+        if (early is not None and early[0] == ns
+                and all(a is b for a, b in zip(early[1], (got[n] for n in EARLY_INPUTS)))):
+            step = early[2]  # made from these very messages when they arrived
+            self.started_early += 1
+        else:
+            step = self.observation(got)
+        if step is None:
+            return
+        obs, t = step
         if self.given is not None:
-            sizes = {a.agent_id: (a.length_m, a.width_m) for a in agents}
+            sizes = {a.agent_id: (a.length_m, a.width_m) for a in obs.agents}
             self.given.give(t, predictions_from_msg(got['predictions'], sizes))
-        obs = Observation(t, ego, origin, polygon, agents, road, scenario)
         try:
             traj = self.planner.plan(obs)
         except Exception as err:  # a planner failure must still answer the step
             self.get_logger().error(f'planner {self.p.planner} failed at t = {t:.1f} s: '
                                     f'{err!r}; stopping')
-            self.publish(t, self.stop(ego), STOP_FIELDS | {'trigger': 'planner failed'}, 0.0,
-                         polygon)
+            self.publish(t, self.stop(obs.ego), STOP_FIELDS | {'trigger': 'planner failed'},
+                         0.0, obs.visible_region)
             return
         fields = decision_fields(self.planner, traj)
-        self.publish(t, traj, fields, time.perf_counter() - t0, polygon)
+        self.publish(t, traj, fields, time.perf_counter() - t0, obs.visible_region)
 
     def check_stale(self) -> None:
         if self.newest_ego is None:

@@ -81,9 +81,10 @@ class VisibilityNode(Node):
         origin = sensor_origin(ego.x_m, ego.y_m, ego.yaw_rad, scenario.sensor.mount_x_m)
         t = seconds(status.header.stamp)
         percept = self.perception.update(t, origin, world)
+        # The agents first: the prediction node, the longer way to the planner, needs only them.
+        self.pub_agents.publish(observed_agents_msg(t, percept.agents, self.p.frame_id))
         self.pub_region.publish(visible_region_msg(t, origin, self.perception.range_m,
                                                    percept.region, self.p.frame_id))
-        self.pub_agents.publish(observed_agents_msg(t, percept.agents, self.p.frame_id))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -170,7 +170,8 @@ class SimNode(Node):
         rate = 0.0 if self.last_yaw is None or sim.step_index == 0 else (
             math.remainder(yaw - self.last_yaw, math.tau) / sc.dt_s)
         self.last_yaw = yaw
-        self.pub_odometry.publish(odometry_msg(sim.ego, rate, f))
+        if self.pub_odometry.get_subscription_count():  # for stacks that take Odometry
+            self.pub_odometry.publish(odometry_msg(sim.ego, rate, f))
         self.pub_agents.publish(agents_msg(t, world, f))
         self.pub_dynamic.publish(occluders_msg(t, world.footprints, world.ids.tolist(),
                                                pm.Occluder.DYNAMIC_VEHICLE, f))

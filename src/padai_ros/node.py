@@ -151,6 +151,11 @@ class StepInputs:
             del self.aside[next(iter(self.aside))]  # the first kept aside
         return None
 
+    def held(self, stamp_ns: int) -> dict[str, Any]:
+        """The messages of a step not yet acted on, by input name (empty for one acted on);
+        what a node may start on before the last input of the step arrives."""
+        return {} if stamp_ns <= self.done_ns else self.by_stamp.get(stamp_ns, {})
+
     def mark_done(self, stamp_ns: int) -> None:
         """The step at `stamp_ns` was acted on: forget it, every older one and what was kept
         aside."""

@@ -123,6 +123,30 @@ def test_onnx_and_torch_backends_decide_alike(checkpoint):
     np.testing.assert_allclose(a['actions'][:n], b['actions'][:n], atol=1e-5)
 
 
+def test_propose_before_plan_gives_the_same_episode(checkpoint):
+    """What a ROS node does while the predictions are on their way (`propose`, then `plan` on
+    the same observation) drives the episode exactly as `plan` alone, and the policy is called
+    once per decision (the proposal is used, not recomputed)."""
+    plain = PadaiPlanner(str(checkpoint))
+    ref = planner_episode(plain, 'late', 3)
+    split = PadaiPlanner(str(checkpoint))
+    calls = []
+    policy = split.policy
+    split.policy = lambda x: calls.append(1) or policy(x)
+    plan = split.plan
+
+    def propose_then_plan(obs):
+        split.propose(obs)
+        split.propose(obs)  # twice: a repeated message must not shift the history
+        return plan(obs)
+    split.plan = propose_then_plan
+    run = planner_episode(split, 'late', 3)
+    assert (run['outcome'], run['steps']) == (ref['outcome'], ref['steps'])
+    assert run['mean_speed_mps'] == ref['mean_speed_mps']
+    np.testing.assert_array_equal(np.array(run['actions']), np.array(ref['actions']))
+    assert len(calls) == 2 * len(split.decisions) > 0  # one call per propose at a decision
+
+
 def test_decision_every_t_exec_and_proper_response_until_the_next(checkpoint):
     planner = PadaiPlanner(str(checkpoint), backend='torch')
     sim = Simulator(load_scenario(SCENARIO))

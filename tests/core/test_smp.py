@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from padai.decision.polynomial import evaluate, quintic
-from padai.decision.primitives import (_step_difference, _time_derivative, EndConditions,
+from padai.decision.polynomial import evaluate, evaluate_rows, quintic
+from padai.decision.primitives import (_step_difference, _time_derivative, _unwrap, EndConditions,
                                        frenet_state, FrenetState, generate, quartic)
 from padai.sim.simulator import Simulator
 from padai.world.road import Polyline
@@ -131,6 +131,44 @@ def test_polynomial_evaluation_is_numpys_bit_for_bit():
         for derivative in range(3):
             want = np.polynomial.Polynomial(coeffs).deriv(derivative)(t)
             assert np.array_equal(evaluate(coeffs, t, derivative), want)
+def test_polynomials_evaluated_together_are_each_evaluated_alone():
+    """`evaluate_rows` (one Horner pass over padded rows, what `generate` runs) gives each
+    row's `evaluate` numbers (np.array_equal: a zero may differ in sign only)."""
+    rng = np.random.default_rng(1)
+    for i in range(300):
+        coeffs = [rng.normal(size=int(rng.integers(1, 7))) * 10.0 ** int(rng.integers(-3, 3))
+                  for _ in range(int(rng.integers(1, 5)))]
+        derivatives = [int(rng.integers(0, 3)) for _ in coeffs]
+        if i % 5 == 0:
+            coeffs[0][-1] = 0.0  # a zero leading coefficient
+        t = np.arange(0.0, 3.05, 0.1) if i % 2 else rng.uniform(-5.0, 5.0, 31)
+        got = evaluate_rows(coeffs, derivatives, t)
+        for row, c, k in zip(got, coeffs, derivatives):
+            assert np.array_equal(row, evaluate(c, t, k))
+
+
+def test_unwrap_shortcut_has_numpys_steps():
+    """`_unwrap` skips np.unwrap where no step reaches pi; the steps (all `generate` uses)
+    are numpy's either way."""
+    rng = np.random.default_rng(2)
+    for i in range(300):
+        yaw = np.cumsum(rng.normal(scale=0.05 if i % 2 else 1.5, size=31))
+        yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+        want, got = np.unwrap(yaw), _unwrap(yaw)
+        assert np.array_equal(np.diff(got), np.diff(want))
+
+
+def test_position_and_heading_together_are_each_alone():
+    path = Polyline(np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 8.0], [25.0, 20.0]]))
+    s = np.linspace(-3.0, path.length + 3.0, 57)
+    d = np.linspace(-2.0, 2.0, 57)
+    xy, heading = path.position_heading(s, d)
+    assert np.array_equal(heading, path.heading(s))
+    for k in range(len(s)):  # scalars, and one s with many offsets
+        assert np.array_equal(xy[k], path.position(s[k], d[k])), k
+    np.testing.assert_array_equal(path.position(s[3], d), path.position(np.full(57, s[3]), d))
+
+
 @pytest.mark.parametrize('horizon_s, dt_s', [(3.0, 0.1), (2.0, 0.1), (3.0, 0.05), (1.0, 0.2)])
 def test_hand_written_gradients_are_numpys_to_the_bit(horizon_s, dt_s):
     """`_time_derivative` and `_step_difference` give np.gradient's very numbers (generate

@@ -60,7 +60,10 @@ def test_lockstep_run_makes_the_in_process_decisions(planner, scenario, mode, se
         stack.wait_connected(4)  # visibility, prediction, planner, probe
         stack.reset(scenario, mode, seed)
         statuses = stack.run_episode()
+        started_early = stack.nodes['planner'].started_early
     last = statuses[-1]
+    if planner == 'padai':  # the node began every step before its predictions came
+        assert started_early == len(statuses) - 1
     assert convert.OUTCOMES[last.outcome] is record.outcome
     assert last.reason == record.reason
     assert last.step == len(record.steps) - 1

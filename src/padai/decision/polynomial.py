@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import functools
+
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -11,12 +15,20 @@ def quintic(x0: float, v0: float, a0: float, x1: float, v1: float, a1: float,
     at t = 0 and t = duration_s."""
     T = duration_s
     c0, c1, c2 = x0, v0, 0.5 * a0
-    m = np.array([[T ** 3, T ** 4, T ** 5],
-                  [3 * T ** 2, 4 * T ** 3, 5 * T ** 4],
-                  [6 * T, 12 * T ** 2, 20 * T ** 3]])
+    m = _quintic_matrix(T)
     rhs = np.array([x1 - (c0 + c1 * T + c2 * T ** 2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
     c3, c4, c5 = np.linalg.solve(m, rhs)
     return np.array([c0, c1, c2, c3, c4, c5])
+
+
+@functools.lru_cache(maxsize=8)
+def _quintic_matrix(T: float) -> np.ndarray:
+    """`quintic`'s system matrix for a duration T (read-only; the same for every primitive)."""
+    m = np.array([[T ** 3, T ** 4, T ** 5],
+                  [3 * T ** 2, 4 * T ** 3, 5 * T ** 4],
+                  [6 * T, 12 * T ** 2, 20 * T ** 3]])
+    m.setflags(write=False)
+    return m
 
 
 def evaluate(coeffs: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray:
@@ -34,5 +46,30 @@ def evaluate(coeffs: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarr
         return np.zeros_like(t)
     out = c[-1] + t * 0
     for ci in c[-2::-1]:
+        out = ci + out * t
+    return out
+
+
+def evaluate_rows(coeffs: Sequence[np.ndarray], derivatives: Sequence[int],
+                  t: np.ndarray) -> np.ndarray:
+    """`evaluate(coeffs[r], t, derivatives[r])` for every r at once [R, N]: one Horner pass over
+    all rows, the shorter ones padded with leading zero coefficients, which keeps each row's
+    numbers those of `evaluate` (up to the sign of a zero; a test checks it). A primitive
+    evaluates four such polynomials on the same times."""
+    rows = []
+    for c, derivative in zip(coeffs, derivatives):
+        c = np.asarray(c, dtype=np.float64)
+        for _ in range(derivative):
+            c = c[1:] * np.arange(1, len(c))
+        rows.append(c)
+    t = np.asarray(t, dtype=np.float64)
+    k = max(len(c) for c in rows)
+    if k == 0:
+        return np.zeros((len(rows), *t.shape))
+    table = np.zeros((k, len(rows), 1))  # [K, R, 1], highest power first
+    for r, c in enumerate(rows):
+        table[k - len(c):, r, 0] = c[::-1]
+    out = table[0] + t * 0
+    for ci in table[1:]:
         out = ci + out * t
     return out

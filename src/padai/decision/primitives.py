@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from padai.decision.polynomial import evaluate, quintic
+from padai.decision.polynomial import evaluate_rows, quintic
 from padai.decision.trajectory import Trajectory, turn_in_place
 from padai.types import EgoState
 from padai.world.geometry import wrap_angle
@@ -33,11 +33,19 @@ def quartic(x0: float, v0: float, a0: float, v1: float, a1: float,
     (the end position is free: velocity keeping)."""
     T = duration_s
     c0, c1, c2 = x0, v0, 0.5 * a0
-    m = np.array([[3 * T ** 2, 4 * T ** 3],
-                  [6 * T, 12 * T ** 2]])
+    m = _quartic_matrix(T)
     rhs = np.array([v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
     c3, c4 = np.linalg.solve(m, rhs)
     return np.array([c0, c1, c2, c3, c4])
+
+
+@functools.lru_cache(maxsize=8)
+def _quartic_matrix(T: float) -> np.ndarray:
+    """`quartic`'s system matrix for a duration T (read-only; the same for every primitive)."""
+    m = np.array([[3 * T ** 2, 4 * T ** 3],
+                  [6 * T, 12 * T ** 2]])
+    m.setflags(write=False)
+    return m
 
 
 @dataclass(frozen=True)
@@ -137,13 +145,11 @@ def generate(state: FrenetState, v_target_mps: float, d_target_m: float, path: P
              t0_s: float, limits: VehicleLimits, config: SmpConfig = SmpConfig()) -> Primitive:
     """The primitive from `state` at time t0_s to the end conditions (v_xe, d_ye)."""
     T = config.horizon_s
-    tau = np.arange(0.0, T + 0.5 * config.dt_s, config.dt_s)  # [N]
+    tau = _sample_times(T, config.dt_s)  # [N]
     lon = quartic(state.s_m, state.s_dot_mps, state.s_ddot_mps2, v_target_mps, 0.0, T)
     lat = quintic(state.d_m, state.d_dot_mps, state.d_ddot_mps2, d_target_m, 0.0, 0.0, T)
-    s, s_dot = evaluate(lon, tau), evaluate(lon, tau, 1)
-    d, d_dot = evaluate(lat, tau), evaluate(lat, tau, 1)
-    xy = path.position(s, d)  # [N, 2]
-    heading = path.heading(s)
+    s, s_dot, d, d_dot = evaluate_rows((lon, lon, lat, lat), (0, 1, 0, 1), tau)
+    xy, heading = path.position_heading(s, d)  # [N, 2], [N]
     kappa_ref = path.curvature(s)
     along = s_dot * (1.0 - kappa_ref * d)  # speed along the route tangent at offset d
     v = np.hypot(along, d_dot)
@@ -154,12 +160,28 @@ def generate(state: FrenetState, v_target_mps: float, d_target_m: float, path: P
         idx = np.maximum.accumulate(np.where(moving, np.arange(len(v)), 0))
         yaw = yaw[idx]
     a = _time_derivative(v, T, config.dt_s)
-    yaw_u = np.unwrap(yaw)
     ds = np.maximum(np.hypot(*_step_difference(xy).T), 1e-9)
-    curvature = _step_difference(yaw_u) / ds
+    curvature = _step_difference(_unwrap(yaw)) / ds
     prim = Primitive(v_target_mps, d_target_m, t0_s + tau, s, s_dot, d, d_dot, xy[:, 0],
                      xy[:, 1], yaw, v, a, curvature, None)
-    return dataclasses.replace(prim, infeasible=check_feasible(prim, limits, config))
+    why = check_feasible(prim, limits, config)
+    return prim if why is None else dataclasses.replace(prim, infeasible=why)
+
+
+@functools.lru_cache(maxsize=8)
+def _sample_times(horizon_s: float, dt_s: float) -> np.ndarray:
+    """The primitive's sample times from its start, 0 to horizon_s every dt_s [N] (read-only:
+    one array for every primitive)."""
+    tau = np.arange(0.0, horizon_s + 0.5 * dt_s, dt_s)
+    tau.setflags(write=False)
+    return tau
+
+
+def _unwrap(yaw: np.ndarray) -> np.ndarray:
+    """`np.unwrap(yaw)`'s steps (the same numbers, up to the sign of a zero) without its
+    per-call cost where no step between samples reaches pi, as in nearly every primitive."""
+    step = yaw[1:] - yaw[:-1]
+    return yaw if len(step) and np.abs(step).max() < np.pi else np.unwrap(yaw)
 
 
 def check_feasible(prim: Primitive, limits: VehicleLimits,

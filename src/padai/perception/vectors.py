@@ -121,7 +121,10 @@ def to_ego_frame(ego: EgoState, xy: np.ndarray) -> np.ndarray:
     """World points [..., 2] [m] into the ego frame [..., 2] [m]."""
     c, s = math.cos(ego.yaw_rad), math.sin(ego.yaw_rad)
     dx, dy = xy[..., 0] - ego.x_m, xy[..., 1] - ego.y_m
-    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+    out = np.empty(dx.shape + (2,))
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy
+    return out
 
 
 def ego_state_features(obs: Observation, cfg: ObservationConfig) -> np.ndarray:
@@ -279,10 +282,13 @@ def vector_observation(obs: Observation, ego_history: Sequence[EgoState],
     vectors = np.zeros((p, v, VECTOR_FEATURES), dtype=np.float32)
     vector_mask = np.zeros((p, v), dtype=np.bool_)
     polyline_type = np.zeros(p, dtype=np.int64)
-    for i, (kind, block) in enumerate(blocks):
-        vectors[i, :len(block)] = block
-        vector_mask[i, :len(block)] = True
-        polyline_type[i] = kind
+    # Every block into its row in one scatter: row i gets block i's vectors from column 0.
+    lengths = np.array([len(block) for _, block in blocks])
+    rows = np.repeat(np.arange(len(blocks)), lengths)
+    cols = np.arange(len(rows)) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    vectors[rows, cols] = np.concatenate([block for _, block in blocks])
+    vector_mask[rows, cols] = True
+    polyline_type[:len(blocks)] = [kind for kind, _ in blocks]
     return {'vectors': vectors, 'vector_mask': vector_mask, 'polyline_type': polyline_type,
             'polyline_mask': polyline_type != PolylineType.PAD,
             'ego_state': ego_state_features(obs, cfg)}

@@ -44,7 +44,7 @@ from padai.config import ConfigError
 from padai.onnx_policy import fresh_onnx_policy
 from padai.decision.policy_io import (action_primitive, env_config_of, EnvConfig,
                                       policy_observation, route_speed_limit_mps)
-from padai.decision.primitives import EndConditions
+from padai.decision.primitives import EndConditions, Primitive
 from padai.decision.safety import PrimitiveRunner, SafetyMechanism
 from padai.decision.trajectory import Trajectory
 from padai.perception.observe import observation_shapes
@@ -144,6 +144,7 @@ class PadaiPlanner:
         self._end: EndConditions | None = None
         self._every_s = 0.0
         self._next_s = 0.0
+        self._proposal: tuple | None = None  # `propose`'s work for the next `plan`
 
     def reset(self, scenario: Scenario) -> None:
         """Forget the previous episode."""
@@ -152,7 +153,7 @@ class PadaiPlanner:
             warnings.warn(f'{self.checkpoint}: trained on {self.config.scenario}, planning in '
                           f'{scenario.name}', stacklevel=2)
         self.decisions = []
-        self.runner = self.last_input = None
+        self.runner = self.last_input = self._proposal = None
         if self.mechanism is not None:
             self.mechanism.reset()
         self._history.clear()
@@ -164,14 +165,31 @@ class PadaiPlanner:
         """The trajectory to follow from now: a new decision every T_exec, otherwise the running
         primitive re-checked (or the proper response it was replaced by)."""
         obs = observation
-        if self._history and self._history[-1].t_s >= obs.ego.t_s - 1e-9:
-            self._history.pop()  # the same instant again: keep the newer state
-        self._history.append(obs.ego)
-        if self.runner is None or obs.t_s >= self._next_s - 1e-6:
-            self._decide(obs)
+        self._remember(obs.ego)
+        if self._due(obs):
+            proposal = self._proposal
+            if proposal is None or proposal[0] is not obs:
+                proposal = self._propose(obs)
+            self._decide(obs, *proposal[1:])
             self._next_s = round(obs.t_s + self._every_s, 9)
             return self.runner.trajectory
         return self.runner.update(obs)
+
+    def propose(self, observation: Observation) -> None:
+        """Where `plan(observation)` will decide, do now the part of its decision that needs no
+        prediction (the observation, the policy call and the primitive), so that `plan` on the
+        very same object only adds the safety check. A ROS node calls it while the prediction
+        node is still predicting; `plan` gives the same trajectory either way (tested)."""
+        self._remember(observation.ego)
+        self._proposal = self._propose(observation) if self._due(observation) else None
+
+    def _remember(self, ego: EgoState) -> None:
+        if self._history and self._history[-1].t_s >= ego.t_s - 1e-9:
+            self._history.pop()  # the same instant again: keep the newer state
+        self._history.append(ego)
+
+    def _due(self, obs: Observation) -> bool:
+        return self.runner is None or obs.t_s >= self._next_s - 1e-6
 
     def summary(self, trajectory: Trajectory) -> StepSummary:
         """The running decision: its end conditions, the mechanism's verdict on it, and the
@@ -183,17 +201,26 @@ class PadaiPlanner:
         return StepSummary(float(last.v_target_mps), float(last.d_target_m), safe,
                            bool(run.risky), run.reason, ((run.proposed, not run.risky),))
 
-    def _decide(self, obs: Observation) -> None:
+    def _propose(self, obs: Observation) -> tuple:
+        """(obs, the policy's input and outputs, the primitive, policy and total wall time [s])
+        of a decision on `obs`, before the safety check."""
         t0 = time.perf_counter()
         if self._end is None:
             self._end = EndConditions.of(obs.scenario, route_speed_limit_mps(obs.road))
-        x = self.last_input = policy_observation(obs, self._history, self.config.observation)
+        x = policy_observation(obs, self._history, self.config.observation)
         t1 = time.perf_counter()
         mean, value = self.policy({k: v[None] for k, v in x.items()})
         policy_s = time.perf_counter() - t1
         action = np.asarray(mean[0], dtype=np.float64)
         prim = action_primitive(obs, action, self._end, self.config.smp)
+        return obs, x, action, float(value[0]), prim, policy_s, time.perf_counter() - t0
+
+    def _decide(self, obs: Observation, x: dict, action: np.ndarray, value: float,
+                prim: Primitive, policy_s: float, proposed_s: float) -> None:
+        t0 = time.perf_counter()
+        self.last_input, self._proposal = x, None
         self.runner = PrimitiveRunner(obs, prim, self.mechanism, obs.scenario.ego)
         self.decisions.append(Decision(
-            obs.t_s, action, float(value[0]), prim.v_target_mps, prim.d_target_m,
-            prim.infeasible, not self.runner.risky, policy_s, time.perf_counter() - t0))
+            obs.t_s, action, value, prim.v_target_mps, prim.d_target_m,
+            prim.infeasible, not self.runner.risky, policy_s,
+            proposed_s + time.perf_counter() - t0))

@@ -105,12 +105,19 @@ class Polyline:
 
         Beyond either end the polyline is extended along its end segments.
         """
+        return self.position_heading(s, d)[0]
+
+    def position_heading(self, s, d=0.0) -> tuple[np.ndarray, np.ndarray]:
+        """`position(s, d)` and `heading(s)`, the heading interpolated once for both."""
         s = np.asarray(s, dtype=np.float64)
         i, ds = self._index(s)
         heading = self.heading(s)
-        base = self.xy[i] + self.tangent[i] * ds[..., None]
-        normal = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
-        return base + normal * np.asarray(d, dtype=np.float64)[..., None]
+        d = np.asarray(d, dtype=np.float64)
+        base = self.xy[i] + self.tangent[i] * ds[..., None]  # on the centreline
+        out = np.empty((*np.broadcast_shapes(s.shape, d.shape), 2))
+        out[..., 0] = base[..., 0] + -np.sin(heading) * d  # along the left normal (-sin, cos)
+        out[..., 1] = base[..., 1] + np.cos(heading) * d
+        return out, heading
 
     def heading(self, s) -> np.ndarray:
         """Tangent heading [rad] at arc length s (interpolated between vertices)."""
