@@ -7,6 +7,13 @@ that is the answer lockstep waits for), the same as a `nav_msgs/Path`, a MarkerA
 and the `Decision` debug message. Pad-AI: policy inference (onnxruntime), motion primitive and
 RSS gating by the safety interaction mechanism, on the predictions of the prediction node.
 
+With the predictions from the prediction node, a step is started as soon as its ego state,
+region, agents and status are in (`start_early`): the observation, and at a decision the
+policy call and the primitive (`PadaiPlanner.propose`), run while the prediction node is still
+predicting, so that the predictions only wait for the safety check. The step's trajectory is
+the same either way (the lockstep tests check it bit for bit, and that every step started
+early).
+
 Stale inputs: when the ego state of a step is newer than the newest message of any other input
 (visible region, observed agents, and the predictions where they come from the prediction node)
 by more than `stale_after_s` (simulation time), or (if `input_timeout_s` > 0) its other inputs
