@@ -31,6 +31,14 @@ def _quintic_matrix(T: float) -> np.ndarray:
     return m
 
 
+def derivative_coeffs(coeffs: np.ndarray, derivative: int) -> np.ndarray:
+    """The coefficients, lowest power first, of the polynomial's `derivative`-th derivative."""
+    c = np.asarray(coeffs, dtype=np.float64)
+    for _ in range(derivative):
+        c = c[1:] * np.arange(1, len(c))
+    return c
+
+
 def evaluate(coeffs: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray:
     """Value (or the given derivative) of the polynomial at times t.
 
@@ -38,9 +46,7 @@ def evaluate(coeffs: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarr
     (so the values are those of `np.polynomial.Polynomial(coeffs).deriv(derivative)(t)`, bit for
     bit, a test checks it) without building its objects: this runs for every primitive.
     """
-    c = np.asarray(coeffs, dtype=np.float64)
-    for _ in range(derivative):
-        c = c[1:] * np.arange(1, len(c))
+    c = derivative_coeffs(coeffs, derivative)
     t = np.asarray(t, dtype=np.float64)
     if len(c) == 0:
         return np.zeros_like(t)
@@ -56,12 +62,7 @@ def evaluate_rows(coeffs: Sequence[np.ndarray], derivatives: Sequence[int],
     all rows, the shorter ones padded with leading zero coefficients, which keeps each row's
     numbers those of `evaluate` (up to the sign of a zero; a test checks it). A primitive
     evaluates four such polynomials on the same times."""
-    rows = []
-    for c, derivative in zip(coeffs, derivatives):
-        c = np.asarray(c, dtype=np.float64)
-        for _ in range(derivative):
-            c = c[1:] * np.arange(1, len(c))
-        rows.append(c)
+    rows = [derivative_coeffs(c, k) for c, k in zip(coeffs, derivatives)]
     t = np.asarray(t, dtype=np.float64)
     k = max(len(c) for c in rows)
     if k == 0:
