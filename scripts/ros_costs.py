@@ -35,8 +35,8 @@ def trajectory_costs(points: int, repeat: int) -> None:
 
     from padai.decision.trajectory import Trajectory
     from padai_msgs.msg import Trajectory as TrajectoryMsg
-    from padai_ros.cdr import trajectory_cdr
-    from padai_ros.convert import trajectory_msg
+    from padai_ros.cdr import trajectory_cdr, trajectory_from_cdr
+    from padai_ros.convert import trajectory_from_msg, trajectory_msg
 
     tau = np.arange(points) * 0.1
     v = np.maximum(10.0 - 2.0 * tau, 0.0)
@@ -47,7 +47,10 @@ def trajectory_costs(points: int, repeat: int) -> None:
     rows = [('build the message (trajectory_msg)', lambda: trajectory_msg(traj, 12.3)),
             ('build and serialise it', lambda: serialize_message(trajectory_msg(traj, 12.3))),
             ('pack its CDR bytes (trajectory_cdr)', lambda: trajectory_cdr(traj, 12.3)),
-            ('take it (deserialize_message)', lambda: deserialize_message(data, TrajectoryMsg))]
+            ('take it (deserialize_message)', lambda: deserialize_message(data, TrajectoryMsg)),
+            ('take and decode it (the sim before)',
+             lambda: trajectory_from_msg(deserialize_message(data, TrajectoryMsg))),
+            ('decode its bytes (trajectory_from_cdr)', lambda: trajectory_from_cdr(data)[2]())]
     for label, fn in rows:
         timed(fn, 20)  # warm-up
         print(f'  {label:<40} {percentiles(timed(fn, repeat))}')

@@ -46,8 +46,9 @@ from padai_msgs.srv import ResetEpisode
 from padai_ros import qos, topics
 from padai_ros.convert import (agents_msg, ego_state_msg, lane_map_msg, nanoseconds,
                                occluders_msg, odometry_msg, OUTCOME_CODES, stamp)
-from padai_ros.node import (bounded, declare_parameters, frame_problem, guarded, param,
-                            plan_inputs, scenario_and_road, spin_node)
+from padai_ros.cdr import trajectory_from_cdr
+from padai_ros.node import (bounded, declare_parameters, frame_problem, frames_problem, guarded,
+                            MAX_PLAN_BYTES, param, plan_inputs, scenario_and_road, spin_node)
 
 REFUSAL_LOG_PERIOD_S = 1.0  # a warning about refused steps at most this often [s of wall time]
 
@@ -94,8 +95,8 @@ class SimNode(Node):
         self.last_yaw: float | None = None  # the previous step's, for the odometry's yaw rate
         inputs = plan_inputs(self.p.autoware)
         for topic, kind, decode in inputs:
-            self.create_subscription(kind, topic, guarded(self, topic, bounded(
-                kind, self._plan_taker(topic, decode))), qos.COMMAND, raw=True)
+            self.create_subscription(kind, topic, guarded(self, topic, self._raw_taker(
+                topic, kind, decode)), qos.COMMAND, raw=True)
         self.create_service(ResetEpisode, topics.RESET_EPISODE, self.on_reset)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.p.lockstep:
@@ -185,6 +186,24 @@ class SimNode(Node):
         self.waiting_since = time.monotonic()
 
     # -- the ego's command ---------------------------------------------------------------------
+    def _raw_taker(self, topic: str, kind: type, decode):
+        """The raw-bytes callback of a plan topic. A `padai_msgs/Trajectory` in plain CDR (what
+        the planner and the gate publish) is read straight from its bytes
+        (`cdr.trajectory_from_cdr`, the same plan and the same checks as through the message);
+        anything else, and every other type, goes through rclpy (`bounded`)."""
+        slow = bounded(kind, self._plan_taker(topic, decode))
+        if kind is not pm.Trajectory:
+            return slow
+
+        def take(data: bytes) -> None:
+            fast = trajectory_from_cdr(data) if len(data) <= MAX_PLAN_BYTES else None
+            if fast is None:
+                return slow(data)
+            stamp_ns, frame_id, trajectory = fast
+            why = frames_problem([frame_id], self.p.frame_id)
+            self.take(stamp_ns, None if why else trajectory(), why and f'{topic}: {why}')
+        return take
+
     def _plan_taker(self, topic: str, decode):
         """The callback of a plan topic: the decoded plan, or why it may not be followed."""
         def take(msg) -> None:

@@ -10,6 +10,11 @@ arguments (plain CDR, little endian, as rmw_fastrtps on Jazzy writes them), but 
 padding, which is zero here and whatever was in rclpy's buffer there: a test checks the length
 and that rclpy decodes them to the very same message, over random trajectories and frame ids.
 
+`trajectory_from_cdr` reads such bytes back, for the sim's plan subscription (taking the
+message through rclpy costs about 1 ms a tick there): the stamp, the frame id and, checked as
+`convert.trajectory_from_msg` checks a message, the trajectory; bytes in any other encoding
+or layout are left to rclpy (None).
+
 The layout (CDR, XCDR1): after the 4-byte encapsulation header, each primitive is aligned to
 its size counted from the start of the body, structs are not padded at their end. So a point
 is Duration (int32 sec, uint32 nanosec), 4 bytes of padding where the doubles that follow
@@ -20,15 +25,17 @@ orientation x y z w) and the six scalars, in the order of TrajectoryPoint.msg.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 
 import numpy as np
 
 from padai.decision.trajectory import Trajectory
-from padai_ros.convert import _yaw_zw, sec_nanosec
+from padai_ros.convert import _yaw_zw, point_arrays, sec_nanosec
 
 CDR_LE = b'\x00\x01\x00\x00'  # encapsulation: plain CDR, little endian, no options
 _POINT = struct.Struct('<iI13d')
 _POINT_PADDED = struct.Struct('<iI4x13d')
+_HEAD = struct.Struct('<iII')  # header.stamp sec, nanosec, frame_id length (with its NUL)
 
 
 def trajectory_cdr(traj: Trajectory, t_s: float, frame_id: str = 'map') -> bytes:
@@ -49,3 +56,40 @@ def trajectory_cdr(traj: Trajectory, t_s: float, frame_id: str = 'map') -> bytes
                                 0.0, 0.0))
         offset += point.size
     return b''.join(parts)
+
+
+def trajectory_from_cdr(data: bytes) -> tuple[int, str, Callable[[], Trajectory]] | None:
+    """(header stamp [ns], frame id, the trajectory) of a serialised `padai_msgs/Trajectory`
+    in plain little-endian CDR, the trajectory decoded and checked only when called (as the sim
+    checks the frame first); None for any other encoding or for bytes that do not fit the
+    layout, which rclpy's deserialisation then handles (and rejects, if they are bad)."""
+    if data[:2] != CDR_LE[:2] or len(data) < 4 + _HEAD.size:
+        return None
+    body = memoryview(data)[4:]
+    sec, nanosec, n_name = _HEAD.unpack_from(body, 0)
+    end = _HEAD.size + n_name
+    if n_name < 1 or end + (-end % 4) + 4 > len(body) or body[end - 1] != 0:
+        return None
+    try:
+        frame_id = bytes(body[_HEAD.size:end - 1]).decode()
+    except UnicodeDecodeError:
+        return None
+    offset = end + (-end % 4)
+    (count,) = struct.unpack_from('<I', body, offset)
+    offset += 4
+    points = []
+    for _ in range(count):
+        point = _POINT_PADDED if (offset + 8) % 8 else _POINT
+        if offset + point.size > len(body):
+            return None
+        points.append(point.unpack_from(body, offset))
+        offset += point.size
+    if len(body) - offset > 3:  # at most the encapsulation's closing padding may follow
+        return None
+    stamp_ns = sec * 1_000_000_000 + nanosec
+
+    def trajectory() -> Trajectory:
+        rows = [(p[0] * 1_000_000_000 + p[1], p[2], p[3], p[7], p[8], p[9], p[11])
+                for p in points]
+        return Trajectory(*point_arrays(rows, 'points', stamp_ns / 1e9))
+    return stamp_ns, frame_id, trajectory

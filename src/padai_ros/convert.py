@@ -368,15 +368,27 @@ def _points(tau: np.ndarray, x, y, yaw, v, a) -> list[pm.TrajectoryPoint]:
 
 
 def _arrays(points, field: str, t0: float) -> tuple[np.ndarray, ...]:
+    return point_arrays([(nanoseconds(pt.time_from_start), pt.pose.position.x,
+                          pt.pose.position.y, pt.pose.orientation.z, pt.pose.orientation.w,
+                          pt.longitudinal_velocity_mps, pt.acceleration_mps2)
+                         for pt in points], field, t0)
+
+
+def point_arrays(points: list[tuple], field: str, t0: float) -> tuple[np.ndarray, ...]:
+    """A trajectory's arrays (t, x, y, yaw, v, a) from its points as plain numbers (time from
+    start [ns], x, y, orientation z and w, velocity, acceleration), checked: at least two
+    points, finite numbers, a rotation, strictly increasing times (BadMessage naming the
+    field). One check for the message's points and for `cdr.trajectory_from_cdr`'s."""
     if len(points) < 2:
         raise BadMessage(f'{field}: expected at least 2 points, got {len(points)}')
     rows = []
-    for k, pt in enumerate(points):
-        x, y, yaw = _pose_xy_yaw(pt.pose, f'{field}[{k}].pose')
-        _finite(f'{field}[{k}] velocity/acceleration', pt.longitudinal_velocity_mps,
-                pt.acceleration_mps2)
-        rows.append((nanoseconds(pt.time_from_start), x, y, yaw, pt.longitudinal_velocity_mps,
-                     pt.acceleration_mps2))
+    for k, (ns, x, y, qz, qw, v, a) in enumerate(points):
+        pose = f'{field}[{k}].pose'
+        _finite(pose, x, y, qz, qw)
+        if qz == 0.0 and qw == 0.0:
+            raise BadMessage(f'{pose}.orientation: expected a rotation, got a zero quaternion')
+        _finite(f'{field}[{k}] velocity/acceleration', v, a)
+        rows.append((ns, x, y, 2.0 * math.atan2(qz, qw), v, a))
     arr = np.array(rows, dtype=float)
     ns = np.array([r[0] for r in rows], dtype=np.int64)
     if (np.diff(ns) <= 0).any():

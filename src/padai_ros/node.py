@@ -216,6 +216,11 @@ def frame_problem(msg: Any, frame_id: str) -> str | None:
     """Why a plan message is not in `frame_id` (its header's, or a Path pose's where set)."""
     frames = [msg.header.frame_id] + [p.header.frame_id for p in getattr(msg, 'poses', ())
                                       if p.header.frame_id]
+    return frames_problem(frames, frame_id)
+
+
+def frames_problem(frames: Sequence[str], frame_id: str) -> str | None:
+    """Why a plan whose frames are `frames` is not in `frame_id`, or None."""
     wrong = next((f for f in frames if f != frame_id), None)
     return None if wrong is None else f'frame_id {wrong!r}, expected {frame_id!r}'
 

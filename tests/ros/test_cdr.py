@@ -9,7 +9,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from padai.decision.trajectory import Trajectory
 from padai_msgs import msg as pm
 from padai_ros import convert
-from padai_ros.cdr import trajectory_cdr
+from padai_ros.cdr import trajectory_cdr, trajectory_from_cdr
 
 
 def random_trajectory(rng, n, t0):
@@ -37,6 +37,69 @@ def test_a_shipped_kind_of_plan_decodes_to_itself():
                                                            pm.Trajectory))
     for name in ('x_m', 'y_m', 'yaw_rad', 'v_mps', 'a_mps2'):
         np.testing.assert_array_equal(getattr(back, name), getattr(traj, name))
+
+
+def through_rclpy(data):
+    """What the sim did with a plan's bytes before the fast path: (stamp, frame, trajectory or
+    the BadMessage text)."""
+    msg = deserialize_message(data, pm.Trajectory)
+    try:
+        out = convert.trajectory_from_msg(msg)
+    except convert.BadMessage as err:
+        out = str(err)
+    return convert.nanoseconds(msg.header.stamp), msg.header.frame_id, out
+
+
+def through_cdr(data):
+    fast = trajectory_from_cdr(data)
+    assert fast is not None
+    stamp_ns, frame_id, trajectory = fast
+    try:
+        out = trajectory()
+    except convert.BadMessage as err:
+        out = str(err)
+    return stamp_ns, frame_id, out
+
+
+def same(a, b):
+    assert a[:2] == b[:2]
+    if isinstance(a[2], str) or isinstance(b[2], str):
+        assert a[2] == b[2]
+    else:
+        for name in ('t_s', 'x_m', 'y_m', 'yaw_rad', 'v_mps', 'a_mps2'):
+            np.testing.assert_array_equal(getattr(a[2], name), getattr(b[2], name), name)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'map', 'base_link', 'wörld_frame_7'])
+def test_read_from_the_bytes_as_rclpy_and_the_message_read_them(frame_id):
+    """`trajectory_from_cdr` (the sim's fast path) gives the stamp, frame and trajectory that
+    rclpy's message and `trajectory_from_msg` give, for the planner's bytes and for rclpy's
+    own serialisation, and the same BadMessage for a plan that fails its checks."""
+    rng = np.random.default_rng(11 + len(frame_id))
+    for n in (0, 1, 2, 3, 55, 200):
+        t0 = float(rng.uniform(0, 1000))
+        traj = random_trajectory(rng, n, t0)
+        msg = convert.trajectory_msg(traj, t0, frame_id)
+        for data in (trajectory_cdr(traj, t0, frame_id), serialize_message(msg)):
+            same(through_cdr(data), through_rclpy(data))
+    traj = random_trajectory(rng, 6, 3.0)
+    bad = [convert.trajectory_msg(traj, 3.0, frame_id) for _ in range(4)]
+    bad[0].points[2].pose.position.x = float('nan')
+    bad[1].points[1].pose.orientation.z = bad[1].points[1].pose.orientation.w = 0.0
+    bad[2].points[3].acceleration_mps2 = float('inf')
+    bad[3].points[4].time_from_start = bad[3].points[3].time_from_start
+    for msg in bad:
+        got = through_cdr(serialize_message(msg))
+        assert isinstance(got[2], str) and got == through_rclpy(serialize_message(msg))
+
+
+def test_other_bytes_are_left_to_rclpy():
+    data = trajectory_cdr(random_trajectory(np.random.default_rng(3), 5, 1.0), 1.0)
+    assert trajectory_from_cdr(b'\x00\x00' + data[2:]) is None  # big endian
+    assert trajectory_from_cdr(b'\x00\x07' + data[2:]) is None  # XCDR2
+    assert trajectory_from_cdr(data[:-8]) is None  # cut short
+    assert trajectory_from_cdr(data + bytes(8)) is None  # more than closing padding
+    assert trajectory_from_cdr(data[:4]) is None
 
 
 def test_the_cost_script_times_every_piece():
