@@ -121,12 +121,16 @@ def _finite(field: str, *values: float) -> None:
 
 
 def _pose_xy_yaw(p: Pose, field: str) -> tuple[float, float, float]:
-    x, y = p.position.x, p.position.y
-    q = p.orientation
-    _finite(field, x, y, q.z, q.w)
-    if q.z == 0.0 and q.w == 0.0:
+    return _xy_yaw(p.position.x, p.position.y, p.orientation.z, p.orientation.w, field)
+
+
+def _xy_yaw(x: float, y: float, qz: float, qw: float, field: str) -> tuple[float, float, float]:
+    """(x, y, yaw) of a pose given as its position and the z, w of its rotation about z,
+    checked: finite numbers and a rotation (BadMessage naming `field`)."""
+    _finite(field, x, y, qz, qw)
+    if qz == 0.0 and qw == 0.0:
         raise BadMessage(f'{field}.orientation: expected a rotation, got a zero quaternion')
-    return x, y, quaternion_yaw(q)
+    return x, y, 2.0 * math.atan2(qz, qw)  # quaternion_yaw's formula
 
 
 # -- ego and ground truth --------------------------------------------------------------------
@@ -383,12 +387,9 @@ def point_arrays(points: list[tuple], field: str, t0: float) -> tuple[np.ndarray
         raise BadMessage(f'{field}: expected at least 2 points, got {len(points)}')
     rows = []
     for k, (ns, x, y, qz, qw, v, a) in enumerate(points):
-        pose = f'{field}[{k}].pose'
-        _finite(pose, x, y, qz, qw)
-        if qz == 0.0 and qw == 0.0:
-            raise BadMessage(f'{pose}.orientation: expected a rotation, got a zero quaternion')
+        x, y, yaw = _xy_yaw(x, y, qz, qw, f'{field}[{k}].pose')
         _finite(f'{field}[{k}] velocity/acceleration', v, a)
-        rows.append((ns, x, y, 2.0 * math.atan2(qz, qw), v, a))
+        rows.append((ns, x, y, yaw, v, a))
     arr = np.array(rows, dtype=float)
     ns = np.array([r[0] for r in rows], dtype=np.int64)
     if (np.diff(ns) <= 0).any():
